@@ -1,0 +1,6 @@
+"""auv-autopilot flight software: guidance, control, allocation, the fixed-rate loop and its MAVLink links."""
+import os as _os
+
+# pymavlink picks its wire protocol and dialect when it is first imported: MAVLink 2, common dialect.
+_os.environ.setdefault("MAVLINK20", "1")
+_os.environ.setdefault("MAVLINK_DIALECT", "common")

@@ -1,0 +1,90 @@
+"""Every message that passes between firmware modules, one preallocated instance each.
+
+- ``VehicleState``      hal -> guidance, control          (written by the plant link or a sensor driver)
+- ``GuidanceSetpoint``  guidance -> control               (written by guidance)
+- ``WrenchSetpoint``    control -> allocation             (written by the active controller)
+- ``AllocatorStatus``   allocation -> control anti-windup (written by allocation)
+- ``ThrusterSetpoint``  saturation -> hal                 (written by allocation; the only source of thrusts)
+
+Each topic has exactly one writer; readers never mutate it. Scalars are plain floats so that the
+control step allocates nothing; the thrust vector is a preallocated numpy array written in place.
+Frames: NED earth frame about home, body FRD; angles in rad, theta positive nose-up, psi from north.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["VehicleState", "GuidanceSetpoint", "WrenchSetpoint", "AllocatorStatus", "ThrusterSetpoint",
+           "N_THRUSTERS"]
+
+N_THRUSTERS = 4  # 0 port, 1 starboard (horizontal, +x); 2 fore, 3 aft (vertical, +z down)
+
+
+@dataclass(slots=True)
+class VehicleState:
+    """Navigation state (cf. ODOMETRY, LOCAL_NED -> BODY_FRD)."""
+    time_us: int = 0          # vehicle time, us (simulation time in lockstep)
+    x: float = 0.0            # north, m
+    y: float = 0.0            # east, m
+    z: float = 0.0            # down (depth), m
+    phi: float = 0.0          # roll, rad
+    theta: float = 0.0        # pitch, rad, positive nose-up
+    psi: float = 0.0          # yaw, rad, from north toward east, in [-pi, pi]
+    u: float = 0.0            # surge, m/s, body
+    v: float = 0.0            # sway, m/s, body
+    w: float = 0.0            # heave, m/s, body (positive down)
+    p: float = 0.0            # roll rate, rad/s
+    q: float = 0.0            # pitch rate, rad/s
+    r: float = 0.0            # yaw rate, rad/s
+    valid: bool = False       # False until the first state arrives, and while the plant is silent
+
+
+@dataclass(slots=True)
+class GuidanceSetpoint:
+    """What guidance asks of control (eqs. 2-7)."""
+    psi_r: float = 0.0        # reference heading, rad (eq. 2)
+    theta_r: float = 0.0      # reference pitch, rad, clamped to +-20 deg (eq. 5, NED sign)
+    u_d: float = 0.0          # reference surge speed, m/s (eq. 4)
+    z_r: float = 0.0          # reference depth, m (the active waypoint's)
+    seq: int = -1             # active waypoint index in the mission (-1: none)
+    dist_m: float = 0.0       # planar distance to the active waypoint, m (eq. 3)
+    xtrack_m: float = 0.0     # cross-track error to the active leg, m
+    station_keeping: bool = False   # at the final waypoint (eq. 7)
+    speed_active: bool = False      # False: speed loop off (inside the station-keeping neighbourhood, idle)
+    complete: bool = False          # last waypoint accepted
+
+
+@dataclass(slots=True)
+class WrenchSetpoint:
+    """Generalized force demand in the paper's four modes, body FRD."""
+    tau1: float = 0.0         # X, surge force, N (horizontal common mode)
+    tau3: float = 0.0         # Z, heave force, N, positive down (vertical common mode)
+    tau5: float = 0.0         # M, pitch moment, N m, positive nose-up (vertical differential mode)
+    tau6: float = 0.0         # N, yaw moment, N m, positive to starboard (horizontal differential mode)
+
+
+@dataclass(slots=True)
+class AllocatorStatus:
+    """What allocation could produce; feeds the controllers' anti-windup."""
+    tau1: float = 0.0         # achieved modes after eq. (27), mixing and saturation, same units as WrenchSetpoint
+    tau3: float = 0.0
+    tau5: float = 0.0
+    tau6: float = 0.0
+    sat_pos_1: bool = False   # demand exceeds the + authority of that mode (integrators must not grow +)
+    sat_neg_1: bool = False
+    sat_pos_3: bool = False
+    sat_neg_3: bool = False
+    sat_pos_5: bool = False
+    sat_neg_5: bool = False
+    sat_pos_6: bool = False
+    sat_neg_6: bool = False
+
+
+@dataclass(slots=True)
+class ThrusterSetpoint:
+    """Per-thruster thrust after saturation, and the normalized commands the HIL link sends."""
+    time_us: int = 0
+    thrust_n: np.ndarray = field(default_factory=lambda: np.zeros(N_THRUSTERS))   # N, within [-85, 120]
+    command: np.ndarray = field(default_factory=lambda: np.zeros(N_THRUSTERS))    # [-1, 1]: +1 = 120 N, -1 = -85 N
