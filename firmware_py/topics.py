@@ -5,6 +5,7 @@
 - ``WrenchSetpoint``    control -> allocation             (written by the active controller)
 - ``AllocatorStatus``   allocation -> control anti-windup (written by allocation)
 - ``ThrusterSetpoint``  saturation -> hal                 (written by allocation; the only source of thrusts)
+- ``Health``            links -> ground-station link      (plant and ground-station link state, failsafe bits)
 
 Each topic has exactly one writer; readers never mutate it. Scalars are plain floats so that the
 control step allocates nothing; the thrust vector is a preallocated numpy array written in place.
@@ -17,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["VehicleState", "GuidanceSetpoint", "WrenchSetpoint", "AllocatorStatus", "ThrusterSetpoint",
-           "N_THRUSTERS"]
+           "Health", "N_THRUSTERS", "FAILSAFE_NONE", "FAILSAFE_PLANT", "FAILSAFE_GCS", "FAILSAFE_FAULT"]
 
 N_THRUSTERS = 4  # 0 port, 1 starboard (horizontal, +x); 2 fore, 3 aft (vertical, +z down)
 
@@ -88,3 +89,29 @@ class ThrusterSetpoint:
     time_us: int = 0
     thrust_n: np.ndarray = field(default_factory=lambda: np.zeros(N_THRUSTERS))   # N, within [-85, 120]
     command: np.ndarray = field(default_factory=lambda: np.zeros(N_THRUSTERS))    # [-1, 1]: +1 = 120 N, -1 = -85 N
+
+
+FAILSAFE_NONE = 0        # Health.failsafe bits: nothing wrong
+FAILSAFE_PLANT = 1       # no state from the plant for longer than PLANT_TIMEOUT (wall): zero thrust
+FAILSAFE_GCS = 2         # no ground-station HEARTBEAT for longer than the link's timeout (wall)
+FAILSAFE_FAULT = 4       # the core's NaN guard tripped (non-finite input): zero thrust
+
+
+@dataclass(slots=True)
+class Health:
+    """Link and failsafe state, read by the ground-station link (HEARTBEAT system_status, SYS_STATUS, STATUSTEXT).
+
+    Each field has one writer: the plant link (``hal/sim.py``) writes the ``plant_*`` fields and the
+    FAILSAFE_PLANT / FAILSAFE_FAULT bits, the ground-station link writes ``gcs_*`` and the FAILSAFE_GCS bit.
+    """
+    plant_ok: bool = False    # a state arrived within PLANT_TIMEOUT (wall seconds); False before the first one
+    plant_seen: bool = False  # at least one state has ever arrived
+    plant_rx: int = 0         # valid ODOMETRY messages taken from the plant
+    plant_bad: int = 0        # malformed or unexpected datagrams from the plant, counted and dropped
+    plant_timeouts: int = 0   # silences longer than PLANT_TIMEOUT so far
+    plant_dup: int = 0        # duplicate stamps answered from the cache (lockstep retries)
+    plant_back: int = 0       # backwards stamps (plant restarted): controllers reset
+    gcs_ok: bool = False      # a ground-station HEARTBEAT arrived within the link's timeout
+    gcs_bad: int = 0          # malformed or unexpected datagrams from the ground station
+    failsafe: int = FAILSAFE_NONE   # FAILSAFE_* bits currently active
+    reason: str = ""          # short text of the most recent failsafe change, for STATUSTEXT ("" = none yet)
