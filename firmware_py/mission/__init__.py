@@ -1,0 +1,1 @@
+"""Mission storage: the uploaded mission, validated, in local NED about home."""
