@@ -1,0 +1,255 @@
+"""Timing statistics of the fixed-rate loop, in fixed-size structures (ArduPilot AP::PerfInfo, PX4 perf counters).
+
+- ``Histogram``  log-spaced bins from 1 us to 1 s (20 per decade), an underflow and an overflow bin; percentiles
+- ``TaskStats``  per task: runs, min/avg/max us, overruns over its budget, slips (started a period late)
+- ``Perf``       loop counters (ticks, slips, missed deadlines, long loops), wake-up lateness (cumulative and per
+                 1 Hz window), the garbage-collection counter, the 1 Hz report and the ``--perf`` table
+
+Nothing here grows while the loop runs: counts live in lists sized at construction. The ground-station link reads
+the plain attributes ``loop_hz``, ``load``, ``wake_p50_us``, ``wake_p99_us``, ``wake_max_us``, ``overruns``,
+``slips``, ``missed``, ``ticks``, ``gc_count`` (the values of the last 1 Hz window; totals for the counters).
+"""
+from __future__ import annotations
+
+import gc
+import math
+import time
+
+__all__ = ["Histogram", "TaskStats", "Perf"]
+
+
+class Histogram:
+    """Counts of durations (us) in log-spaced bins; percentiles are read as the upper edge of a bin.
+
+    Bin 0 holds x < lo_us, bin i (1 <= i <= n) holds lo * 10**((i-1)/bpd) <= x < lo * 10**(i/bpd), bin n+1
+    holds x >= hi_us. With 20 bins per decade a percentile is reported at most 12 % high and never low
+    (the exact maximum is kept separately and caps every percentile).
+    """
+    __slots__ = ("counts", "n", "max_us", "lo_us", "hi_us", "bpd", "_nbins", "_edges")
+
+    def __init__(self, lo_us: float = 1.0, hi_us: float = 1e6, bins_per_decade: int = 20):
+        if not (0.0 < lo_us < hi_us) or bins_per_decade < 1:
+            raise ValueError("need 0 < lo_us < hi_us and bins_per_decade >= 1")
+        self.lo_us = float(lo_us)
+        self.hi_us = float(hi_us)
+        self.bpd = int(bins_per_decade)
+        self._nbins = int(round(math.log10(hi_us / lo_us) * bins_per_decade))
+        self.counts = [0] * (self._nbins + 2)
+        # upper edges: bin 0 -> lo, bin i -> lo*10^(i/bpd), overflow -> inf (capped by max_us when read)
+        self._edges = [self.lo_us * 10.0 ** (i / self.bpd) for i in range(self._nbins + 1)] + [math.inf]
+        self.n = 0
+        self.max_us = 0.0
+
+    def add(self, x_us: float) -> None:
+        """Count one duration (us). Allocation-free for float input."""
+        if x_us < self.lo_us:
+            i = 0
+        elif x_us >= self.hi_us:
+            i = self._nbins + 1
+        else:
+            i = 1 + int(math.log10(x_us / self.lo_us) * self.bpd)
+            if i > self._nbins:       # rounding at the top edge
+                i = self._nbins
+        self.counts[i] += 1
+        self.n += 1
+        if x_us > self.max_us:
+            self.max_us = x_us
+
+    def percentile(self, p: float) -> float:
+        """Upper bin edge at quantile ``p`` in [0, 100], us; 0.0 when empty; never above the exact max."""
+        if self.n == 0:
+            return 0.0
+        rank = math.ceil(self.n * p / 100.0)
+        if rank < 1:
+            rank = 1
+        acc = 0
+        for i, c in enumerate(self.counts):
+            acc += c
+            if acc >= rank:
+                e = self._edges[i]
+                return e if e < self.max_us else self.max_us
+        return self.max_us
+
+    def clear(self) -> None:
+        counts = self.counts
+        for i in range(len(counts)):
+            counts[i] = 0
+        self.n = 0
+        self.max_us = 0.0
+
+
+class TaskStats:
+    """One task's counters (AP::PerfInfo TaskInfo); fixed size."""
+    __slots__ = ("name", "rate_hz", "budget_us", "runs", "min_us", "max_us", "total_us", "overruns", "slips")
+
+    def __init__(self, name: str, rate_hz: float, budget_us: float):
+        self.name = name
+        self.rate_hz = rate_hz
+        self.budget_us = budget_us
+        self.runs = 0
+        self.min_us = math.inf
+        self.max_us = 0.0
+        self.total_us = 0.0
+        self.overruns = 0     # runs longer than budget_us
+        self.slips = 0        # runs that started more than one of the task's periods late
+
+    def add(self, us: float) -> bool:
+        """Count one run of ``us`` microseconds; True if it overran its budget."""
+        self.runs += 1
+        self.total_us += us
+        if us < self.min_us:
+            self.min_us = us
+        if us > self.max_us:
+            self.max_us = us
+        if us > self.budget_us:
+            self.overruns += 1
+            return True
+        return False
+
+    @property
+    def avg_us(self) -> float:
+        return self.total_us / self.runs if self.runs else 0.0
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "rate_hz": self.rate_hz, "budget_us": self.budget_us, "runs": self.runs,
+                "min_us": self.min_us if self.runs else 0.0, "avg_us": self.avg_us, "max_us": self.max_us,
+                "overruns": self.overruns, "slips": self.slips}
+
+
+class Perf:
+    """Loop and task statistics; the scheduler writes them, the 1 Hz report and ``--perf`` read them.
+
+    Usage::
+
+        perf = Perf(rate_hz=50.0)
+        stats = perf.add_task("control", 0.0, 500.0)     # one TaskStats per scheduler task
+        perf.gc_hook_install()                           # count garbage collections from now on
+        ...                                              # the scheduler calls perf.wake(...), stats.add(...)
+        new_overruns = perf.report(wall_s)               # once a second: window figures, then reset the window
+        print(perf.table())
+    """
+    LONG_LOOP_FACTOR = 1.2   # a loop counts as "long" past 1.2x its period (ArduPilot PerfInfo)
+
+    def __init__(self, rate_hz: float):
+        self.rate_hz = float(rate_hz)
+        self.tasks: list[TaskStats] = []
+        self.wake_hist = Histogram()          # wake-up lateness since start, us
+        self.wake_win = Histogram()           # the same, current 1 Hz window
+        self.latency_hist = Histogram()       # lockstep: ODOMETRY received -> HIL_ACTUATOR_CONTROLS sent, us
+        self.ticks = 0                        # control ticks since start
+        self.slips = 0                        # late-by-more-than-a-period events (the schedule resynced)
+        self.missed = 0                       # deadlines skipped by those resyncs
+        self.long_loops = 0                   # ticks whose work took more than 1.2 periods
+        self.overruns = 0                     # task runs over budget, all tasks
+        self.gc_count = 0                     # garbage collections seen through gc.callbacks
+        self.gc_time_s = 0.0
+        # window figures published at 1 Hz
+        self.loop_hz = 0.0                    # ticks per wall second over the last window
+        self.load = 0.0                       # busy fraction of the loop over the last window, 0..1
+        self.wake_p50_us = 0.0
+        self.wake_p99_us = 0.0
+        self.wake_max_us = 0.0
+        self._win_t0 = math.nan
+        self._win_ticks = 0
+        self._win_busy_s = 0.0
+        self._reported_overruns = 0
+        self._gc_t0 = 0.0
+        self._gc_hooked = False
+
+    # --- written by the scheduler -------------------------------------------------------------------------
+    def add_task(self, name: str, rate_hz: float, budget_us: float) -> TaskStats:
+        ts = TaskStats(name, rate_hz, budget_us)
+        self.tasks.append(ts)
+        return ts
+
+    def wake(self, late_s: float) -> None:
+        """One wake-up, ``late_s`` seconds after its deadline (negative = early, counted as 0)."""
+        us = late_s * 1e6 if late_s > 0.0 else 0.0
+        self.wake_hist.add(us)
+        self.wake_win.add(us)
+
+    def tick(self, busy_s: float, period_s: float) -> None:
+        """One control tick whose tasks took ``busy_s`` in all."""
+        self.ticks += 1
+        self._win_ticks += 1
+        self._win_busy_s += busy_s
+        if busy_s > self.LONG_LOOP_FACTOR * period_s:
+            self.long_loops += 1
+
+    # --- garbage collection counter -----------------------------------------------------------------------
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self.gc_count += 1
+            self._gc_t0 = time.perf_counter()
+        else:
+            self.gc_time_s += time.perf_counter() - self._gc_t0
+
+    def gc_hook_install(self) -> None:
+        """Count every collection (automatic or explicit) from now on."""
+        if not self._gc_hooked:
+            gc.callbacks.append(self._on_gc)
+            self._gc_hooked = True
+
+    def gc_hook_remove(self) -> None:
+        if self._gc_hooked:
+            gc.callbacks.remove(self._on_gc)
+            self._gc_hooked = False
+
+    # --- 1 Hz report --------------------------------------------------------------------------------------
+    def report(self, wall_s: float) -> int:
+        """Close the current window at wall time ``wall_s``; returns the number of overruns since the last call."""
+        self.overruns = sum(t.overruns for t in self.tasks)
+        if self._win_t0 == self._win_t0:      # not NaN: a window is open
+            span = wall_s - self._win_t0
+            if span > 0.0:
+                self.loop_hz = self._win_ticks / span
+                self.load = self._win_busy_s / span
+        self.wake_p50_us = self.wake_win.percentile(50.0)
+        self.wake_p99_us = self.wake_win.percentile(99.0)
+        self.wake_max_us = self.wake_win.max_us
+        self.wake_win.clear()
+        self._win_t0 = wall_s
+        self._win_ticks = 0
+        self._win_busy_s = 0.0
+        new = self.overruns - self._reported_overruns
+        self._reported_overruns = self.overruns
+        return new
+
+    def overrun_text(self) -> str:
+        """A STATUSTEXT line naming the tasks over budget (ArduPilot "PERF" style), <= 50 characters."""
+        worst = [t for t in self.tasks if t.overruns]
+        worst.sort(key=lambda t: t.max_us - t.budget_us, reverse=True)
+        parts = [f"{t.name} {t.max_us:.0f}/{t.budget_us:.0f}us" for t in worst[:2]]
+        return ("PERF overrun: " + ", ".join(parts))[:50]
+
+    # --- summaries ----------------------------------------------------------------------------------------
+    def as_dict(self) -> dict:
+        """Every figure since start (JSON-friendly)."""
+        self.overruns = sum(t.overruns for t in self.tasks)
+        h = self.wake_hist
+        return {"rate_hz": self.rate_hz, "ticks": self.ticks, "slips": self.slips, "missed": self.missed,
+                "long_loops": self.long_loops, "overruns": self.overruns, "gc_collections": self.gc_count,
+                "gc_time_s": self.gc_time_s,
+                "wake_p50_us": h.percentile(50.0), "wake_p99_us": h.percentile(99.0),
+                "wake_p999_us": h.percentile(99.9), "wake_max_us": h.max_us, "wake_n": h.n,
+                "latency_p50_us": self.latency_hist.percentile(50.0),
+                "latency_p99_us": self.latency_hist.percentile(99.0),
+                "latency_max_us": self.latency_hist.max_us, "latency_n": self.latency_hist.n,
+                "tasks": [t.as_dict() for t in self.tasks]}
+
+    def table(self) -> str:
+        """The timing table printed on exit (``--perf``)."""
+        d = self.as_dict()
+        lines = [f"timing: {d['ticks']} ticks at {self.rate_hz:g} Hz, {d['slips']} slips, {d['missed']} missed, "
+                 f"{d['long_loops']} long loops, {d['overruns']} overruns, {d['gc_collections']} gc",
+                 f"wake-up lateness: p50 {d['wake_p50_us']:.1f} us, p99 {d['wake_p99_us']:.1f} us, "
+                 f"p99.9 {d['wake_p999_us']:.1f} us, max {d['wake_max_us']:.1f} us ({d['wake_n']} wake-ups)",
+                 f"state-to-command latency: p50 {d['latency_p50_us']:.1f} us, p99 {d['latency_p99_us']:.1f} us, "
+                 f"max {d['latency_max_us']:.1f} us ({d['latency_n']} states)",
+                 f"{'task':<12}{'rate_hz':>8}{'runs':>10}{'min_us':>10}{'avg_us':>10}{'max_us':>10}"
+                 f"{'budget':>8}{'overrun':>9}{'slips':>7}"]
+        for t in d["tasks"]:
+            rate = "tick" if t["rate_hz"] == 0 else f"{t['rate_hz']:g}"
+            lines.append(f"{t['name']:<12}{rate:>8}{t['runs']:>10}{t['min_us']:>10.1f}{t['avg_us']:>10.1f}"
+                         f"{t['max_us']:>10.1f}{t['budget_us']:>8.0f}{t['overruns']:>9}{t['slips']:>7}")
+        return "\n".join(lines)
