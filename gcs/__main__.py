@@ -1,0 +1,349 @@
+"""``python -m gcs`` / ``auv-gcs``: a scriptable ground station.
+
+    auv-gcs [--connect URL] [--tlog FILE] COMMAND ...
+      upload FILE [--local]      download [FILE]      clear
+      arm | disarm | mode NAME | start
+      param list | get NAME | set NAME VALUE | save FILE | load FILE
+      run FILE [--local] [--station-keep S] [--timeout S] [--disarm]
+      log --out FILE.tlog [--csv FILE] [--duration S]
+      plot FILE.tlog [FILE.tlog ...] --out fig.png [--labels A,B]
+
+Exit codes: 0 success; 1 the vehicle or the link failed (no heartbeat, refused, timeout, failed run);
+2 a bad argument or file (one line naming it; nothing is sent); 130/143 interrupted by SIGINT/SIGTERM
+(the log files are flushed and closed first).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
+from gcs.client import DEFAULT_URL, MODES, LinkError, VehicleClient, mode_number
+from gcs.missions import FORMATS, Home, MissionFileError, load_mission, save_mission, frame_name
+from gcs.tlog import Recorder
+
+PROG = "auv-gcs"
+
+
+class UsageError(Exception):
+    """A bad argument or file: exit code 2."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that ``finally`` blocks flush the logs."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):   # one line, exit 2 (argparse would print the usage block too)
+        raise UsageError(message)
+
+
+def _on_term(signum, _frame):
+    raise Terminated(signum)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Scriptable MAVLink ground station for the AUV autopilot")
+    p.add_argument("--connect", default=DEFAULT_URL, metavar="URL",
+                   help=f"pymavlink connection string (default {DEFAULT_URL}; serial: /dev/ttyUSB0,57600)")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the vehicle's heartbeat (s)")
+    p.add_argument("--tlog", metavar="FILE", help="record every MAVLink frame of this session as a .tlog")
+    p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    s = sub.add_parser("upload", help="upload a mission file (.plan, .waypoints, .toml, .csv)")
+    s.add_argument("file")
+    s.add_argument("--local", action="store_true", help="send local waypoints as MAV_FRAME_LOCAL_NED")
+    s = sub.add_parser("download", help="download the mission (to FILE, format from its extension)")
+    s.add_argument("file", nargs="?")
+    sub.add_parser("clear", help="clear the mission")
+    sub.add_parser("arm")
+    sub.add_parser("disarm")
+    s = sub.add_parser("mode", help=f"set the flight mode ({', '.join(MODES)})")
+    s.add_argument("name")
+    sub.add_parser("start", help="MISSION_START")
+    s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE")
+    s.add_argument("action", choices=["list", "get", "set", "save", "load"])
+    s.add_argument("args", nargs="*")
+    s = sub.add_parser("run", help="upload, arm, AUTO, start; follow to completion and station keeping")
+    s.add_argument("file")
+    s.add_argument("--local", action="store_true", help="send local waypoints as MAV_FRAME_LOCAL_NED")
+    s.add_argument("--station-keep", type=float, default=60.0, metavar="S",
+                   help="station keeping after the last waypoint, vehicle time (default 60 s)")
+    s.add_argument("--timeout", dest="run_timeout", type=float, default=None, metavar="S",
+                   help="give up after S s of vehicle time (default from the path length)")
+    s.add_argument("--disarm", action="store_true", help="disarm at the end")
+    s = sub.add_parser("log", help="record telemetry until Ctrl-C / SIGTERM (or --duration)")
+    s.add_argument("--out", required=True, metavar="FILE.tlog")
+    s.add_argument("--csv", metavar="FILE", help="also write the main state as CSV")
+    s.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s (wall clock)")
+    s = sub.add_parser("plot", help="Fig. 7 from one or more .tlog files")
+    s.add_argument("tlogs", nargs="+")
+    s.add_argument("--out", required=True, metavar="FIG.png")
+    s.add_argument("--labels", default=None, help="comma-separated run labels (default: file names)")
+    return p
+
+
+def _positive(name: str, v: float | None) -> None:
+    if v is not None and not (math.isfinite(v) and v >= 0):
+        raise UsageError(f"{name} must be a non-negative number, not {v}")
+
+
+def _validate(a) -> None:
+    """Everything that can be checked before touching the link."""
+    _positive("--timeout", a.timeout)
+    if a.cmd in ("upload", "run"):
+        a.mission = load_mission(a.file)                      # MissionFileError: one line, nothing sent
+    if a.cmd == "run":
+        _positive("--station-keep", a.station_keep)
+        _positive("--timeout", a.run_timeout)
+    if a.cmd == "download" and a.file:
+        if Path(a.file).suffix.lower() not in FORMATS:
+            raise UsageError(f"{a.file}: unknown mission format (use .plan, .waypoints, .toml or .csv)")
+    if a.cmd == "mode":
+        try:
+            a.mode_number = mode_number(a.name)
+        except LinkError as e:
+            raise UsageError(str(e)) from None
+    if a.cmd == "param":
+        need = {"list": (0, 1), "get": (1, 1), "set": (2, 2), "save": (1, 1), "load": (1, 1)}[a.action]
+        if not need[0] <= len(a.args) <= need[1]:
+            raise UsageError(f"param {a.action}: expected {need[0]} argument(s), got {len(a.args)}")
+        if a.action == "set":
+            try:
+                a.value = float(a.args[1])
+            except ValueError:
+                raise UsageError(f"param set: {a.args[1]!r} is not a number") from None
+            if not math.isfinite(a.value):
+                raise UsageError(f"param set: {a.args[1]!r} is not a finite number")
+        if a.action == "load":
+            a.param_values = read_param_file(a.args[0])
+    if a.cmd == "log":
+        _positive("--duration", a.duration)
+    if a.cmd == "plot":
+        for t in a.tlogs:
+            if not Path(t).is_file():
+                raise UsageError(f"{t}: no such file")
+        if a.labels is not None and len(a.labels.split(",")) != len(a.tlogs):
+            raise UsageError(f"--labels names {len(a.labels.split(','))} runs for {len(a.tlogs)} logs")
+
+
+def read_param_file(path: str) -> list[tuple[str, float]]:
+    """Parameters from a TOML file ([GROUP] KEY = v) or a MAVProxy/QGC text file (NAME VALUE per line)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise UsageError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    out: list[tuple[str, float]] = []
+    if p.suffix.lower() == ".toml":
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise UsageError(f"{path}: not valid TOML: {e}") from None
+        for k, v in doc.items():
+            items = [(f"{k}_{k2}", v2) for k2, v2 in v.items()] if isinstance(v, dict) else [(k, v)]
+            for name, val in items:
+                if isinstance(val, bool) or not isinstance(val, (int, float)):
+                    raise UsageError(f"{path}: {name}: {val!r} is not a number")
+                out.append((name.upper(), float(val)))
+        return out
+    for n, ln in enumerate(text.splitlines(), start=1):
+        s = ln.split("#", 1)[0].strip()
+        if not s:
+            continue
+        cols = s.split("\t") if "\t" in s else s.replace(",", " ").split()
+        if len(cols) >= 5:              # QGC: sysid compid name value type
+            cols = cols[2:4]
+        if len(cols) < 2:
+            raise UsageError(f"{path}:{n}: expected NAME VALUE")
+        try:
+            out.append((cols[0].strip().upper(), float(cols[1])))
+        except ValueError:
+            raise UsageError(f"{path}:{n}: {cols[0]}: {cols[1]!r} is not a number") from None
+    return out
+
+
+def write_param_file(path: str, params: list[tuple[str, float, int]]) -> None:
+    p = Path(path)
+    if p.suffix.lower() == ".toml":
+        groups: dict[str, list[tuple[str, float]]] = {}
+        for name, value, _t in params:
+            g, _, key = name.partition("_") if "_" in name else ("", "", name)
+            groups.setdefault(g, []).append((key, value))
+        out = ["# parameters downloaded by auv-gcs: [GROUP] KEY = value is the parameter GROUP_KEY"]
+        out += [f"{k} = {_fmt(v)}" for k, v in groups.pop("", [])]
+        for g, kv in groups.items():
+            out += ["", f"[{g}]"] + [f"{k} = {_fmt(v)}" for k, v in kv]
+        text = "\n".join(out) + "\n"
+    else:
+        text = "".join(f"{name:<16} {_fmt(value)}\n" for name, value, _t in params)
+    p.write_text(text, encoding="utf-8")
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        a = parser.parse_args(argv)
+        _validate(a)
+    except (UsageError, MissionFileError) as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    if a.cmd == "plot":
+        return _plot(a)
+    old_term = signal.signal(signal.SIGTERM, _on_term)
+    rec = None
+    client = None
+    try:
+        if a.cmd == "log" or a.tlog:
+            try:
+                rec = Recorder(a.out if a.cmd == "log" else a.tlog, getattr(a, "csv", None))
+            except OSError as e:
+                print(f"{PROG}: error: cannot write log: {e.strerror or e}", file=sys.stderr)
+                return 2
+        client = VehicleClient(a.connect, sysid=a.sysid, recorder=rec,
+                               on_statustext=lambda sev, text: print(f"vehicle: {text}", file=sys.stderr)
+                               if sev <= 4 else None)
+        client.wait_heartbeat(a.timeout)
+        return _dispatch(a, client)
+    except LinkError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except Terminated as t:
+        print(f"{PROG}: terminated", file=sys.stderr)
+        return 128 + t.signum
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        if rec is not None:
+            rec.close()
+        if client is not None:
+            client.close()
+
+
+def _dispatch(a, c: VehicleClient) -> int:
+    if a.cmd == "upload":
+        home = c.get_home()
+        m = a.mission
+        wire = (m.to_local(home) if not m.is_local else m) if a.local else m.to_global(home)
+        n = c.upload_mission(wire, home)
+        print(f"uploaded {n - 1} waypoints (+ home) from {a.file}")
+        return 0
+    if a.cmd == "download":
+        home, m = c.download_mission()
+        if a.file:
+            fmt = save_mission(m, a.file, home=home)
+            print(f"downloaded {len(m.items)} waypoints to {a.file} ({fmt})")
+        else:
+            if home is not None:
+                print(f"0 home {home.lat_deg:.7f} {home.lon_deg:.7f} {home.alt_m:.2f}")
+            for seq, it in enumerate(m.items, start=1):
+                print(f"{seq} {frame_name(it.frame)} x={it.x:.7f} y={it.y:.7f} z={it.z:.3f} "
+                      f"hold={it.hold_s:g}s radius={it.radius_m:g}m")
+        return 0
+    if a.cmd == "clear":
+        c.clear_mission()
+        print("mission cleared")
+        return 0
+    if a.cmd in ("arm", "disarm"):
+        c.arm(a.cmd == "arm")
+        print(f"{a.cmd}ed")
+        return 0
+    if a.cmd == "mode":
+        c.set_mode(a.mode_number)
+        print(f"mode {a.name.upper()}")
+        return 0
+    if a.cmd == "start":
+        c.start_mission()
+        print("mission started")
+        return 0
+    if a.cmd == "param":
+        return _param(a, c)
+    if a.cmd == "run":
+        from gcs.run import Progress, fly_mission
+        res = fly_mission(c, a.mission, local=a.local, station_keep_s=a.station_keep, timeout_s=a.run_timeout,
+                          progress=Progress(sys.stdout))
+        if res.ok and a.disarm:
+            c.arm(False)
+        print(res.reason if res.ok else f"{PROG}: run failed: {res.reason}", file=sys.stdout if res.ok else sys.stderr)
+        return 0 if res.ok else 1
+    if a.cmd == "log":
+        return _log(a, c)
+    raise AssertionError(a.cmd)
+
+
+def _param(a, c: VehicleClient) -> int:
+    if a.action == "list":
+        params = c.param_list()
+        pattern = a.args[0].upper() if a.args else ""
+        for name, value, _t in params:
+            if pattern in name:
+                print(f"{name:<16} {value:g}")
+        return 0
+    if a.action == "get":
+        value, _t = c.param_get(a.args[0])
+        print(f"{a.args[0].upper():<16} {value:g}")
+        return 0
+    if a.action == "set":
+        value = c.param_set(a.args[0], a.value)
+        print(f"{a.args[0].upper():<16} {value:g}")
+        return 0
+    if a.action == "save":
+        params = c.param_list()
+        write_param_file(a.args[0], params)
+        print(f"saved {len(params)} parameters to {a.args[0]}")
+        return 0
+    if a.action == "load":
+        failed = []
+        for name, value in a.param_values:
+            try:
+                c.param_set(name, value)
+            except LinkError as e:
+                failed.append(str(e))
+        for f in failed:
+            print(f"{PROG}: {f}", file=sys.stderr)
+        print(f"loaded {len(a.param_values) - len(failed)}/{len(a.param_values)} parameters from {a.args[0]}")
+        return 1 if failed else 0
+    raise AssertionError(a.action)
+
+
+def _log(a, c: VehicleClient) -> int:
+    end = time.monotonic() + a.duration if a.duration is not None else math.inf
+    n = 0
+    print(f"logging {a.connect} to {a.out}" + (f" and {a.csv}" if a.csv else ""), file=sys.stderr)
+    try:
+        while time.monotonic() < end:
+            if c.pump(min(0.2, max(0.0, end - time.monotonic()))) is not None:
+                n += 1
+    finally:
+        print(f"logged {n} messages", file=sys.stderr)
+    return 0
+
+
+def _plot(a) -> int:
+    from gcs.plot import plot_tlogs
+    try:
+        out = plot_tlogs(a.tlogs, a.out, labels=a.labels.split(",") if a.labels else None)
+    except (OSError, ValueError) as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

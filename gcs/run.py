@@ -1,0 +1,212 @@
+"""Fly a mission and follow it to the end: upload, arm, AUTO, start, then watch until the last waypoint is
+accepted and the vehicle has station-kept for the requested time (vehicle time).
+
+- ``fly_mission(client, mission, ...) -> RunResult``: never raises for a failed flight; ``RunResult.ok`` and a
+  one-line ``reason`` tell what happened (link lost, vehicle disarmed or left AUTO, failsafe, timeout, a
+  ``check`` callback that reports a dead simulator child).
+- ``Progress``: the live display: waypoint k/N, distance to it, depth, speed and thrusts; a progress bar
+  rewritten in place on a TTY, plain lines otherwise (one per event and every ``line_period_s`` of vehicle time).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+from pymavlink import mavutil
+
+from gcs.client import LinkError, VehicleClient
+from gcs.missions.model import Home, Mission
+
+__all__ = ["fly_mission", "RunResult", "Progress"]
+
+mavlink = mavutil.mavlink
+
+
+@dataclass
+class RunResult:
+    ok: bool
+    reason: str
+    n_waypoints: int = 0
+    reached: list = field(default_factory=list)      # [(seq, vehicle_time_s)]
+    start_s: float = math.nan                         # vehicle time of MISSION_START
+    complete_s: float = math.nan                      # vehicle time the last waypoint was accepted
+    end_s: float = math.nan
+
+    @property
+    def mission_time_s(self) -> float:
+        return self.complete_s - self.start_s
+
+
+class Progress:
+    """Live progress on a stream; ``tty`` picks the bar (in place) or plain lines."""
+
+    def __init__(self, stream=None, tty: bool | None = None, line_period_s: float = 10.0, quiet: bool = False):
+        self.stream = stream or sys.stdout
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.line_period_s = line_period_s
+        self.quiet = quiet
+        self._next_line_s = -math.inf
+        self._next_draw = 0.0
+        self._drawn = False
+
+    def event(self, text: str) -> None:
+        if self.quiet:
+            return
+        if self.tty and self._drawn:
+            self.stream.write("\r\x1b[K")
+            self._drawn = False
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def update(self, t_s: float, k: int, n: int, dist_m: float, depth_m: float, speed_m_s: float, thrusts,
+               phase: str, fraction: float) -> None:
+        if self.quiet:
+            return
+        thr = " ".join(f"{f:+6.1f}" for f in thrusts)
+        core = (f"t={t_s:7.1f}s wp {k}/{n} dist {dist_m:6.1f} m depth {depth_m:5.1f} m "
+                f"speed {speed_m_s:4.2f} m/s thrust [{thr}] N {phase}")
+        if self.tty:
+            now = time.monotonic()
+            if now < self._next_draw:
+                return
+            self._next_draw = now + 0.1
+            width = 20
+            filled = int(round(max(0.0, min(1.0, fraction)) * width))
+            self.stream.write("\r\x1b[K[" + "#" * filled + "-" * (width - filled) + f"] {core}")
+            self.stream.flush()
+            self._drawn = True
+        elif t_s >= self._next_line_s:
+            self._next_line_s = t_s + self.line_period_s
+            self.stream.write(core + "\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self._drawn and not self.quiet:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+
+def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False, station_keep_s: float = 60.0,
+                timeout_s: float | None = None, link_timeout_s: float = 5.0, progress: Progress | None = None,
+                check=None, home: Home | None = None) -> RunResult:
+    """Upload ``mission``, arm, AUTO, MISSION_START, follow to completion plus ``station_keep_s``.
+
+    ``timeout_s`` is in vehicle time from the start (default: the path length flown at an average 0.2 m/s, at
+    least 120 s, plus the station keeping). ``check()`` is called between messages and may return a failure
+    reason (str) to abort. ``link_timeout_s`` is wall time without any message from the vehicle.
+    """
+    progress = progress or Progress(quiet=True)
+    n = len(mission.items)
+    res = RunResult(ok=False, reason="", n_waypoints=n)
+    try:
+        home = home or client.get_home()
+        wire = mission if local else mission.to_global(home)
+        if local and not mission.is_local:
+            wire = mission.to_local(home)
+        points = mission.local_points(home)
+        client.upload_mission(wire, home)
+        progress.event(f"uploaded {n} waypoints ({'MAV_FRAME_LOCAL_NED' if local else 'global'}) about home "
+                       f"{home.lat_deg:.6f},{home.lon_deg:.6f}")
+        client.arm(True)
+        client.set_mode("AUTO")
+        client.start_mission()
+    except LinkError as e:
+        res.reason = str(e)
+        return res
+    res.start_s = client.vehicle_time_s
+    progress.event(f"mission started at vehicle time {res.start_s:.1f} s")
+    if timeout_s is None:
+        length, prev = 0.0, (0.0, 0.0, 0.0)
+        for p in points:
+            length += math.dist(prev, p)
+            prev = p
+        timeout_s = max(120.0, length / 0.2) + station_keep_s
+    reached_seqs: set[int] = set()
+    current = 1
+    pos = None
+    thrusts = (0.0, 0.0, 0.0, 0.0)
+    try:
+        while True:
+            if check is not None:
+                why = check()
+                if why:
+                    res.reason = why
+                    return res
+            msg = client.pump(0.2)
+            now_s = client.vehicle_time_s
+            if msg is None:
+                if time.monotonic() - client.last_rx_wall > link_timeout_s:
+                    res.reason = f"vehicle silent for {link_timeout_s:g} s (link lost)"
+                    return res
+                continue
+            if msg.get_srcSystem() != client.target_system:
+                continue
+            t = msg.get_type()
+            if t == "MISSION_ITEM_REACHED":
+                seq = msg.seq
+                if 1 <= seq <= n and seq not in reached_seqs:
+                    reached_seqs.add(seq)
+                    res.reached.append((seq, now_s))
+                    d = _planar(pos, points[seq - 1]) if pos else math.nan
+                    progress.event(f"waypoint {seq}/{n} reached at t={now_s - res.start_s:.1f} s "
+                                   f"(distance {d:.2f} m)")
+                    if seq == n:
+                        res.complete_s = now_s
+                        progress.event(f"mission complete in {res.mission_time_s:.1f} s; station keeping "
+                                       f"{station_keep_s:g} s")
+                    current = min(seq + 1, n)
+            elif t == "MISSION_CURRENT":
+                if 1 <= msg.seq <= n and not reached_seqs >= set(range(1, n + 1)):
+                    current = max(current, msg.seq)
+            elif t == "LOCAL_POSITION_NED":
+                pos = (msg.x, msg.y, msg.z)
+                speed = math.sqrt(msg.vx * msg.vx + msg.vy * msg.vy + msg.vz * msg.vz)
+                done = len(reached_seqs)
+                tgt = points[current - 1]
+                dist = _planar(pos, tgt)
+                if res.complete_s == res.complete_s:     # station keeping
+                    phase = f"station keeping {now_s - res.complete_s:4.0f}/{station_keep_s:g} s"
+                    frac = 1.0
+                else:
+                    phase = "AUTO"
+                    frac = min(done / n, 1.0)
+                progress.update(now_s - res.start_s, current, n, dist, msg.z, speed, thrusts, phase, frac)
+            elif t == "ACTUATOR_OUTPUT_STATUS":
+                thrusts = tuple(msg.actuator[:4])
+            elif t == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
+                if not client.armed:
+                    res.reason = "vehicle disarmed during the mission" + _why(client)
+                    return res
+                if client.custom_mode != 3:
+                    from gcs.client import mode_name
+                    res.reason = f"vehicle left AUTO (now {mode_name(client.custom_mode)})" + _why(client)
+                    return res
+            elif t == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_WARNING:
+                progress.event(f"vehicle: {msg.text}")
+            if res.complete_s == res.complete_s and now_s - res.complete_s >= station_keep_s:
+                res.end_s = now_s
+                res.ok = True
+                res.reason = (f"mission complete: {n} waypoints in {res.mission_time_s:.1f} s, "
+                              f"station keeping {now_s - res.complete_s:.1f} s")
+                return res
+            if now_s - res.start_s > timeout_s:
+                res.reason = (f"timeout: waypoint {current}/{n} not reached after {timeout_s:.0f} s of vehicle time"
+                              if res.complete_s != res.complete_s else "timeout during station keeping")
+                return res
+    except LinkError as e:
+        res.reason = str(e)
+        return res
+    finally:
+        progress.close()
+
+
+def _planar(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _why(client: VehicleClient) -> str:
+    text = client.last_statustext()
+    return f" ({text})" if text else ""

@@ -1,0 +1,440 @@
+"""``auv-sim``: plant + autopilot as child processes, and the mission flown through the ground station.
+
+Like ArduPilot's ``sim_vehicle.py``: for each run it starts ``python -m sitl`` (the plant, lockstep HIL server)
+and ``python -m firmware_py`` (the autopilot) on free UDP ports, waits for the vehicle's heartbeat, then flies
+the mission over MAVLink with ``gcs.run.fly_mission`` while recording ``flight-<run>.tlog``. Afterwards:
+``summary.json`` (judged from the logs, ``gcs.summary``), ``fig7.png`` (``gcs.plot``) and a table on the terminal.
+
+- Runs: ``pid`` and ``lqr`` (``--controller``), each in fresh processes; with the beta comparison (default on)
+  also ``pid_beta0`` / ``lqr_beta0`` with ``ALLOC_BETA=0`` (eq. 27 switched off).
+- ``--no-mission``: bring the vehicle up with its ground-station link on UDP 14550 for QGroundControl,
+  MAVProxy or MAVSDK, and wait for Ctrl-C.
+- Children are stopped by PID on completion, failure, Ctrl-C and SIGTERM (SIGINT first so the autopilot
+  zeroes its thrusters and prints its timing table, then SIGTERM, then SIGKILL); each child also gets
+  PR_SET_PDEATHSIG so it ends if this process is killed outright. A child that dies is reported with its
+  last output lines. Initial state: at rest at the surface at home (the origin of local NED), heading north.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import datetime as _dt
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gcs  # noqa: F401
+from gcs.client import LinkError, VehicleClient
+from gcs.missions import Home, MissionFileError, load_mission, table1_path
+from gcs.run import Progress, fly_mission
+from gcs.tlog import Recorder
+
+__all__ = ["main", "Child", "Launcher", "DEFAULT_HOME"]
+
+PROG = "auv-sim"
+DEFAULT_HOME = Home(38.40, -9.30, 0.0)    # off Cascais, Portugal: open water, documented in docs/simulation.md
+PARAMS_TO_LOG = ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_DEPTH_TOL", "WP_KU", "WP_KS",
+                 "SK_RADIUS", "SK_HYST")
+
+
+class UsageError(Exception):
+    pass
+
+
+class Terminated(BaseException):
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_term(signum, _frame):
+    raise Terminated(signum)
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _pdeathsig():
+    """In the child, before exec: get SIGTERM when the launcher dies (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)
+    except OSError:
+        pass
+
+
+class Child:
+    """One child process; output goes to a log file, of which ``tail()`` gives the last lines."""
+
+    def __init__(self, name: str, args: list[str], log_path: Path):
+        self.name, self.args, self.log_path = name, args, log_path
+        self._log = open(log_path, "wb")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                      env=env, start_new_session=True, preexec_fn=_pdeathsig)
+        self.pid = self.popen.pid
+
+    def poll(self):
+        return self.popen.poll()
+
+    def tail(self, n: int = 8) -> list[str]:
+        self._log.flush()
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return []
+        return [ln for ln in lines if ln.strip()][-n:]
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        for sig, t in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            if self.popen.poll() is not None:
+                break
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.popen.wait(t)
+            except subprocess.TimeoutExpired:
+                continue
+        rc = self.popen.wait(5)
+        self._log.close()
+        return rc
+
+
+class Launcher:
+    """The children of one run, stopped in reverse order of start (autopilot first, then plant)."""
+
+    def __init__(self):
+        self.children: list[Child] = []
+        self.expect_exit = False
+
+    def start(self, name: str, args: list[str], log_path: Path) -> Child:
+        c = Child(name, args, log_path)
+        self.children.append(c)
+        return c
+
+    def check(self) -> str | None:
+        """A one-line reason if a child has died, with its last output lines printed to stderr."""
+        for c in self.children:
+            rc = c.poll()
+            if rc is not None and not self.expect_exit:
+                tail = c.tail()
+                print(f"{PROG}: {c.name} (pid {c.pid}) exited with code {rc}; last output:", file=sys.stderr)
+                for ln in tail:
+                    print(f"  {c.name}| {ln}", file=sys.stderr)
+                return f"{c.name} exited with code {rc}" + (f": {tail[-1].strip()}" if tail else "")
+        return None
+
+    def stop_all(self) -> None:
+        self.expect_exit = True
+        for c in reversed(self.children):
+            c.stop()
+        self.children.clear()
+
+
+@dataclass
+class RunSpec:
+    name: str
+    controller: str
+    params: list[str]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    class P(argparse.ArgumentParser):
+        def error(self, message):
+            raise UsageError(message)
+
+    p = P(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
+    p.add_argument("--mission", metavar="FILE", help="mission file (.plan, .waypoints, .toml, .csv); default Table 1")
+    p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both")
+    p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--realtime", action="store_true", help="plant and autopilot on the wall clock")
+    pace.add_argument("--speedup", type=float, default=0.0, metavar="N",
+                      help="lockstep pace cap: 0 = as fast as possible (default), 1 = real time")
+    p.add_argument("--home", metavar="LAT,LON", help="vehicle home (default: the mission's, else 38.40,-9.30)")
+    p.add_argument("--station-keep", type=float, default=60.0, metavar="S", help="station keeping time (vehicle s)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up a run after S vehicle seconds")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="autopilot parameter (repeatable)")
+    p.add_argument("--no-beta-compare", dest="beta_compare", action="store_false",
+                   help="skip the extra runs with ALLOC_BETA=0")
+    p.add_argument("--local", action="store_true", help="send the waypoints as MAV_FRAME_LOCAL_NED")
+    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading (default 0: north)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the autopilot's, 50)")
+    p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
+    p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
+    p.add_argument("--cpu", type=int, default=None, metavar="N",
+                   help="pin plant and autopilot to CPU N (default: the last CPU, when there are 2 or more)")
+    p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
+    p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
+                   help="wait this long for the vehicle's first heartbeat")
+    p.add_argument("--quiet", action="store_true", help="no live progress")
+    return p
+
+
+def _parse_home(text: str) -> Home:
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--home: expected LAT,LON in degrees, not {text!r}") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+        raise UsageError(f"--home: {text!r} is out of range")
+    return Home(lat, lon, 0.0)
+
+
+def _validate(a) -> None:
+    for name in ("station_keep", "speedup", "timeout", "heartbeat_timeout"):
+        v = getattr(a, name)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a non-negative number, not {v}")
+    if a.rate is not None and not (math.isfinite(a.rate) and a.rate > 0):
+        raise UsageError(f"--rate must be positive, not {a.rate}")
+    for p in a.param:
+        name, eq, val = p.partition("=")
+        if not eq or not name.strip():
+            raise UsageError(f"--param: expected NAME=VALUE, not {p!r}")
+        try:
+            float(val)
+        except ValueError:
+            raise UsageError(f"--param {name}: {val!r} is not a number") from None
+    if not 1 <= a.gcs_port <= 65535:
+        raise UsageError(f"--gcs-port: {a.gcs_port} is not a UDP port")
+    a.mission_obj = None if a.no_mission else load_mission(a.mission or table1_path())
+    if a.home:
+        a.home_obj = _parse_home(a.home)
+    elif a.mission_obj is not None and a.mission_obj.home is not None:
+        a.home_obj = a.mission_obj.home
+    else:
+        a.home_obj = DEFAULT_HOME
+
+
+def _cpu(a) -> int | None:
+    if a.no_pin:
+        return None
+    if a.cpu is not None:
+        return a.cpu
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None
+    return cpus[-1] if len(cpus) >= 2 else None
+
+
+def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str) -> None:
+    py = sys.executable
+    sim_port = free_udp_port()
+    tag = run.name if run else "vehicle"
+    sitl = [py, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{sim_port}", "--heading-deg", repr(a.heading_deg)]
+    fw = [py, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{sim_port}", "--gcs", gcs_url,
+          "--home", f"{a.home_obj.lat_deg!r},{a.home_obj.lon_deg!r}"]
+    if a.realtime:
+        sitl.append("--realtime")
+        fw.append("--realtime")
+    else:
+        sitl += ["--speedup", repr(a.speedup)]
+    if a.rate is not None:
+        sitl += ["--rate", repr(a.rate)]
+        fw += ["--rate", repr(a.rate)]
+    cpu = _cpu(a)
+    if cpu is not None:
+        sitl += ["--cpu", str(cpu)]
+        fw += ["--cpu", str(cpu)]
+    if run is not None:
+        fw += ["--controller", run.controller]
+    for p in (run.params if run else []) + a.param:
+        fw += ["--param", p]
+    launcher.start("sitl", sitl, out / f"sitl-{tag}.log")
+    launcher.start("firmware", fw, out / f"firmware-{tag}.log")
+
+
+def _wait_vehicle(client: VehicleClient, launcher: Launcher, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while True:
+        why = launcher.check()
+        if why:
+            raise LinkError(why)
+        try:
+            client.wait_heartbeat(0.5)
+            return
+        except LinkError:
+            if time.monotonic() > end:
+                raise LinkError(f"no vehicle heartbeat within {timeout_s:g} s") from None
+
+
+def fly_run(a, run: RunSpec, out: Path) -> tuple[bool, str]:
+    """One run in fresh processes; the tlog is written even when the run fails."""
+    launcher = Launcher()
+    gcs_port = free_udp_port()
+    tlog = out / f"flight-{run.name}.tlog"
+    rec = Recorder(tlog)
+    client = VehicleClient(f"udpin:127.0.0.1:{gcs_port}", recorder=rec)
+    progress = Progress(sys.stdout, quiet=a.quiet)
+    try:
+        _start_vehicle(launcher, a, run, out, f"udpout:127.0.0.1:{gcs_port}")
+        _wait_vehicle(client, launcher, a.heartbeat_timeout)
+        progress.event(f"[{run.name}] vehicle up (sysid {client.target_system}); "
+                       f"controller {run.controller}{' ' + ' '.join(run.params) if run.params else ''}")
+        for name in PARAMS_TO_LOG:                 # into the tlog: the summary reads radius, beta, ...
+            try:
+                client.param_get(name, timeout_s=1.5)
+            except LinkError:
+                pass
+        res = fly_mission(client, a.mission_obj, local=a.local, station_keep_s=a.station_keep, timeout_s=a.timeout,
+                          progress=progress, check=launcher.check, home=a.home_obj)
+        return res.ok, res.reason
+    except LinkError as e:
+        return False, str(e)
+    finally:
+        client.close()
+        launcher.stop_all()
+        rec.close()
+
+
+def _table(summary: dict) -> str:
+    hdr = f"{'run':<10} {'result':<6} {'mission s':>9} {'wps':>4} {'miss max m':>10} {'depth err m':>11} " \
+          f"{'SK s':>6} {'SK r m':>6} {'thrust N':>14} {'|pitch| deg':>11} {'overshoot m':>11} {'loop Hz':>7}"
+    rows = [hdr, "-" * len(hdr)]
+    for name, s in summary.items():
+        if name == "conclusions" or not isinstance(s, dict) or "waypoints" not in s:
+            continue
+        wps = s["waypoints"]
+        got = [w for w in wps if w["time_s"] is not None]
+        miss = max((w["miss_distance_m"] for w in got), default=None)
+        dep = max((w["depth_error_m"] for w in got), default=None)
+        sk = s["station_keeping"]
+        thr = f"{_f(s['min_thrust_n'], 1)}..{_f(s['max_thrust_n'], 1)}"
+        ok = "ok" if s.get("ok") and all(s["checks"].values()) else "FAIL"
+        rows.append(f"{name:<10} {ok:<6} {_f(s['mission_time_s'], 1):>9} {len(got):>2}/{len(wps):<1} "
+                    f"{_f(miss, 2):>10} {_f(dep, 2):>11} {_f(sk['duration_s'], 1):>6} {_f(sk['max_radius_m'], 2):>6} "
+                    f"{thr:>14} {_f(s['max_abs_pitch_deg'], 1):>11} {_f(s['overshoot_m'], 2):>11} "
+                    f"{_f(s['loop']['rate_hz'], 1):>7}")
+    return "\n".join(rows)
+
+
+def _f(v, nd: int) -> str:
+    return "-" if v is None else f"{v:.{nd}f}"
+
+
+def _conclusion_lines(c: dict) -> list[str]:
+    out = []
+    if "lqr_faster_than_pid" in c:
+        out.append(f"LQR faster than PID: {'yes' if c['lqr_faster_than_pid'] else 'NO'} "
+                   f"(LQR {_f(c['lqr_mission_time_s'], 1)} s, PID {_f(c['pid_mission_time_s'], 1)} s)")
+    for ctl in ("pid", "lqr"):
+        if f"{ctl}_beta_reduces_overshoot" in c:
+            out.append(f"{ctl.upper()}: beta > 0 reduces the waypoint overshoot: "
+                       f"{'yes' if c[f'{ctl}_beta_reduces_overshoot'] else 'NO'} "
+                       f"({_f(c[f'{ctl}_overshoot_m'], 2)} m vs {_f(c[f'{ctl}_beta0_overshoot_m'], 2)} m with beta = 0)")
+    return out
+
+
+def _no_mission(a) -> int:
+    launcher = Launcher()
+    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    url = f"udpout:127.0.0.1:{a.gcs_port}"
+    try:
+        _start_vehicle(launcher, a, None, out, url)
+        print(f"{PROG}: vehicle up: home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
+              f"sends to UDP 127.0.0.1:{a.gcs_port}")
+        print(f"  connect QGroundControl (UDP, port {a.gcs_port}) or: mavproxy.py --master=udpin:127.0.0.1:{a.gcs_port}")
+        print(f"  logs in {out}; Ctrl-C to stop")
+        while True:
+            why = launcher.check()
+            if why:
+                print(f"{PROG}: {why}", file=sys.stderr)
+                return 1
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        launcher.stop_all()
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        a = build_parser().parse_args(argv)
+        _validate(a)
+    except (UsageError, MissionFileError) as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    old_term = signal.signal(signal.SIGTERM, _on_term)
+    try:
+        if a.no_mission:
+            return _no_mission(a)
+        return _simulate(a)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; children stopped", file=sys.stderr)
+        return 130
+    except Terminated as t:
+        print(f"{PROG}: terminated; children stopped", file=sys.stderr)
+        return 128 + t.signum
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+
+
+def _simulate(a) -> int:
+    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"{PROG}: error: cannot create {out}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    from gcs.plot import plot_tlogs
+    from gcs.summary import conclusions, load_flight, summarize
+
+    ctls = ["lqr", "pid"] if a.controller == "both" else [a.controller]
+    runs = [RunSpec(c, c, []) for c in ctls]
+    if a.beta_compare:
+        runs += [RunSpec(f"{c}_beta0", c, ["ALLOC_BETA=0"]) for c in ctls]
+    print(f"{PROG}: mission {a.mission_obj.source} ({len(a.mission_obj.items)} waypoints), home "
+          f"{a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}, runs {', '.join(r.name for r in runs)}; output {out}")
+    summary: dict = {}
+    failures = []
+    for run in runs:
+        t0 = time.monotonic()
+        ok, reason = fly_run(a, run, out)
+        wall = time.monotonic() - t0
+        print(f"[{run.name}] {'ok' if ok else 'FAILED'}: {reason} ({wall:.1f} s wall)")
+        tlog = out / f"flight-{run.name}.tlog"
+        try:
+            s = summarize(load_flight(tlog))
+        except Exception as e:       # a log cut short by a crash: report, keep the other runs
+            s = {"error": f"cannot read {tlog}: {e}"}
+        s["ok"], s["reason"], s["wall_s"] = ok, reason, round(wall, 2)
+        summary[run.name] = s
+        main_run = not run.name.endswith("_beta0")
+        if main_run and (not ok or not all(s.get("checks", {"x": False}).values())):
+            failures.append(run.name)
+    summary["conclusions"] = conclusions(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    tlogs = [out / f"flight-{r.name}.tlog" for r in runs if not r.name.endswith("_beta0")]
+    tlogs = [t for t in tlogs if t.is_file() and t.stat().st_size > 0]
+    if tlogs:
+        try:
+            plot_tlogs(tlogs, out / "fig7.png", labels=[t.stem.replace("flight-", "").upper() for t in tlogs])
+        except Exception as e:
+            print(f"{PROG}: no figure: {e}", file=sys.stderr)
+    print()
+    print(_table(summary))
+    for ln in _conclusion_lines(summary["conclusions"]):
+        print(ln)
+    print(f"\n{out / 'summary.json'}  {out / 'fig7.png'}  " + "  ".join(str(out / f"flight-{r.name}.tlog") for r in runs))
+    if failures:
+        print(f"{PROG}: failed: {', '.join(failures)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,257 @@
+"""The paper's results judged from a flight's .tlog alone (never from the autopilot's internal state).
+
+- ``load_flight(path) -> Flight``: positions (LOCAL_POSITION_NED), pitch (ATTITUDE), thrusts
+  (ACTUATOR_OUTPUT_STATUS, N), the mission as it was uploaded (the ground station's MISSION_ITEM_INT frames
+  and HOME_POSITION), MISSION_START's acknowledgement, MISSION_ITEM_REACHED events, the parameters read
+  (PARAM_VALUE) and the loop statistics (NAMED_VALUE_FLOAT), all on the vehicle's clock (time_boot_ms).
+- ``summarize(flight) -> dict``: the public keys of ``summary.json`` per run:
+  ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m, past_waypoint_m}],
+  ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m}, ``max_thrust_n``,
+  ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, overruns, wake_p99_us}, ``overshoot_m`` and
+  ``checks`` (the section 3 assertions, each True/False).
+- ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
+
+Definitions (docs/simulation.md):
+- ``time_s`` of a waypoint: vehicle time of its MISSION_ITEM_REACHED minus the vehicle time at which
+  MISSION_START was acknowledged; ``mission_time_s`` is that of the last waypoint (station keeping excluded).
+- ``miss_distance_m``: planar distance to the waypoint at acceptance (eq. 3, must be <= the radius);
+  ``depth_error_m``: |z - z_k| at acceptance (eq. 6, must be < 1 m). The position at acceptance is interpolated
+  in vehicle time between the LOCAL_POSITION_NED samples around it.
+- ``overshoot_m`` of waypoint k: how far the vehicle kept going along its incoming leg (from waypoint k-1, or
+  the start position) after waypoint k was accepted, until waypoint k+1 was (the end of the log for the last):
+  max over that window of (p - p_accept) . d_in, >= 0. ``past_waypoint_m``: the same measured from the
+  waypoint itself (how far it went beyond it). The run's ``overshoot_m`` is the mean over the turning
+  waypoints 1..N-1.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil
+
+from gcs.geo import ned_from_global
+from gcs.tlog import read_tlog, vehicle_time_ms
+
+__all__ = ["Flight", "load_flight", "summarize", "conclusions", "LIMITS", "LOOP_NAMES"]
+
+mavlink = mavutil.mavlink
+
+LIMITS = {"thrust_max_n": 120.0, "thrust_min_n": -85.0, "pitch_max_deg": 20.0, "depth_tol_m": 1.0,
+          "station_keeping_s": 60.0}
+# NAMED_VALUE_FLOAT names the autopilot publishes its loop statistics under (docs/mavlink.md)
+LOOP_NAMES = {"rate_hz": ("LOOPHZ", "LOOP_HZ"), "overruns": ("OVERRUN", "OVERRUNS"),
+              "wake_p99_us": ("WAKEP99", "WAKE_P99", "WAKE_P99US")}
+_TOL = 1e-6
+
+
+@dataclass
+class Flight:
+    path: str
+    vehicle_sysid: int = 0
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))      # s, vehicle time of LOCAL_POSITION_NED
+    pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # north, east, down, m
+    pitch_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pitch_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    thrust_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    thrust_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    home: tuple | None = None                                       # (lat, lon, alt)
+    waypoints: list = field(default_factory=list)                   # [(north, east, depth, radius_m, hold_s)]
+    start_s: float = math.nan
+    reached: list = field(default_factory=list)                     # [(seq, vehicle_time_s)]
+    params: dict = field(default_factory=dict)
+    loop: dict = field(default_factory=dict)                        # name -> [values]
+    statustexts: list = field(default_factory=list)                 # [(vehicle_time_s, severity, text)]
+    end_s: float = math.nan
+
+    @property
+    def label(self) -> str:
+        return Path(self.path).stem
+
+    def default_radius_m(self) -> float:
+        r = self.params.get("WP_RADIUS", 0.0)
+        if r > 0.0:
+            return r
+        return 2.0 * self.params.get("VEH_LENGTH", 2.4)          # eq. (3): rho = 2 L
+
+
+def load_flight(path: str | Path) -> Flight:
+    """Read one flight's .tlog (see module docstring)."""
+    fl = Flight(path=str(path))
+    t_ms = None
+    ts, ps, pts, pds, tts, tns = [], [], [], [], [], []
+    gcs_items: dict[int, object] = {}
+    count = 0
+    home_pos = None
+    for m in read_tlog(path):
+        typ = m.get_type()
+        src = m.get_srcSystem()
+        if typ == "HEARTBEAT" and m.type != mavlink.MAV_TYPE_GCS and not fl.vehicle_sysid:
+            fl.vehicle_sysid = src
+        from_vehicle = src == fl.vehicle_sysid and src != 255
+        if not from_vehicle:
+            if typ == "MISSION_COUNT" and getattr(m, "mission_type", 0) == 0:
+                count, gcs_items = m.count, {}
+            elif typ == "MISSION_ITEM_INT" and getattr(m, "mission_type", 0) == 0 and m.seq < count:
+                gcs_items[m.seq] = m
+            continue
+        ms = vehicle_time_ms(m)
+        if ms is not None:
+            t_ms = ms
+        now = t_ms / 1000.0 if t_ms is not None else math.nan
+        if typ == "LOCAL_POSITION_NED":
+            ts.append(m.time_boot_ms / 1000.0)
+            ps.append((m.x, m.y, m.z))
+        elif typ == "ATTITUDE":
+            pts.append(m.time_boot_ms / 1000.0)
+            pds.append(math.degrees(m.pitch))
+        elif typ == "ACTUATOR_OUTPUT_STATUS":
+            tts.append(m.time_usec / 1e6)
+            tns.append(tuple(m.actuator[:4]))
+        elif typ == "HOME_POSITION":
+            home_pos = (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)
+        elif typ == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_MISSION_START \
+                and m.result == mavlink.MAV_RESULT_ACCEPTED and math.isnan(fl.start_s):
+            fl.start_s = now
+        elif typ == "MISSION_ITEM_REACHED":
+            if m.seq not in {s for s, _ in fl.reached}:
+                fl.reached.append((m.seq, now))
+        elif typ == "PARAM_VALUE":
+            fl.params[m.param_id] = float(m.param_value)
+        elif typ == "NAMED_VALUE_FLOAT":
+            fl.loop.setdefault(m.name, []).append(float(m.value))
+        elif typ == "STATUSTEXT":
+            fl.statustexts.append((now, m.severity, m.text))
+    fl.t, fl.pos = np.asarray(ts, float), np.asarray(ps, float).reshape(-1, 3)
+    fl.pitch_t, fl.pitch_deg = np.asarray(pts, float), np.asarray(pds, float)
+    fl.thrust_t, fl.thrust_n = np.asarray(tts, float), np.asarray(tns, float).reshape(-1, 4)
+    fl.end_s = float(fl.t[-1]) if len(fl.t) else math.nan
+    fl.home = home_pos
+    if home_pos is None and 0 in gcs_items:
+        fl.home = (gcs_items[0].x / 1e7, gcs_items[0].y / 1e7, gcs_items[0].z)
+    for seq in range(1, count):
+        it = gcs_items.get(seq)
+        if it is None:
+            break
+        if it.frame == mavlink.MAV_FRAME_LOCAL_NED:
+            n, e, d = it.x / 1e4, it.y / 1e4, it.z
+        else:
+            if fl.home is None:
+                break
+            n, e = ned_from_global(it.x / 1e7, it.y / 1e7, fl.home[0], fl.home[1])
+            d = -it.z if it.frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) \
+                else fl.home[2] - it.z
+        fl.waypoints.append((n, e, d, float(it.param2), float(it.param1)))
+    return fl
+
+
+def _interp_pos(fl: Flight, t_s: float) -> np.ndarray:
+    return np.array([np.interp(t_s, fl.t, fl.pos[:, k]) for k in range(3)])
+
+
+def summarize(fl: Flight) -> dict:
+    """The summary.json entry of one run (see module docstring)."""
+    n = len(fl.waypoints)
+    start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
+    reached = {seq: t for seq, t in fl.reached}
+    order = [seq for seq, _ in fl.reached]
+    p_start = _interp_pos(fl, start) if len(fl.t) else np.zeros(3)
+    wps = []
+    for k in range(1, n + 1):
+        wn, we, wd, rad, _hold = fl.waypoints[k - 1]
+        radius = rad if rad > 0.0 else fl.default_radius_m()
+        entry = {"seq": k, "time_s": None, "miss_distance_m": None, "depth_error_m": None, "radius_m": radius,
+                 "overshoot_m": None, "past_waypoint_m": None}
+        if k in reached and len(fl.t):
+            tr = reached[k]
+            p = _interp_pos(fl, tr)
+            entry["time_s"] = round(tr - start, 3)
+            entry["miss_distance_m"] = round(math.hypot(p[0] - wn, p[1] - we), 3)
+            entry["depth_error_m"] = round(abs(p[2] - wd), 3)
+            prev = np.array(fl.waypoints[k - 2][:2]) if k >= 2 else p_start[:2]
+            leg = np.array([wn, we]) - prev
+            norm = float(np.hypot(*leg))
+            t_next = reached.get(k + 1, fl.end_s)
+            window = (fl.t >= tr) & (fl.t <= t_next)
+            if norm > 1e-9 and window.any():
+                d_in = leg / norm
+                along = (fl.pos[window, :2] - p[:2]) @ d_in
+                past = (fl.pos[window, :2] - np.array([wn, we])) @ d_in
+                entry["overshoot_m"] = round(max(0.0, float(along.max())), 3)
+                entry["past_waypoint_m"] = round(max(0.0, float(past.max())), 3)
+        wps.append(entry)
+    last_t = reached.get(n) if n else None
+    mission_time = round(last_t - start, 3) if last_t is not None else None
+    sk = {"duration_s": None, "max_radius_m": None, "neighbourhood_m": None}
+    if last_t is not None and len(fl.t):
+        after = fl.t >= last_t
+        wn, we = fl.waypoints[n - 1][:2]
+        r = np.hypot(fl.pos[after, 0] - wn, fl.pos[after, 1] - we)
+        sk["duration_s"] = round(float(fl.end_s - last_t), 3)
+        sk["max_radius_m"] = round(float(r.max()), 3) if len(r) else None
+        sk_r = fl.params.get("SK_RADIUS", 0.0)
+        sk["neighbourhood_m"] = (sk_r if sk_r > 0 else wps[-1]["radius_m"]) + fl.params.get("SK_HYST", 1.0)
+    end = fl.end_s
+    in_run = (fl.thrust_t >= start) & (fl.thrust_t <= end) if len(fl.thrust_t) else np.zeros(0, bool)
+    thr = fl.thrust_n[in_run] if in_run.any() else np.zeros((0, 4))
+    pit = fl.pitch_deg[(fl.pitch_t >= start) & (fl.pitch_t <= end)] if len(fl.pitch_t) else np.zeros(0)
+    loop = {}
+    for key, names in LOOP_NAMES.items():
+        vals = next((fl.loop[nm] for nm in names if nm in fl.loop), None)
+        if not vals:
+            loop[key] = None
+        elif key == "rate_hz":
+            loop[key] = round(float(np.median(vals)), 2)
+        else:
+            loop[key] = round(float(max(vals)), 2)
+    turns = [w["overshoot_m"] for w in wps[:-1] if w["overshoot_m"] is not None]
+    out = {
+        "waypoints": wps,
+        "mission_time_s": mission_time,
+        "station_keeping": sk,
+        "max_thrust_n": round(float(thr.max()), 3) if thr.size else None,
+        "min_thrust_n": round(float(thr.min()), 3) if thr.size else None,
+        "max_abs_pitch_deg": round(float(np.abs(pit).max()), 3) if pit.size else None,
+        "loop": loop,
+        "overshoot_m": round(float(np.mean(turns)), 3) if turns else None,
+        "params": {k: fl.params[k] for k in ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_KU", "WP_KS",
+                                             "SK_RADIUS", "SK_HYST") if k in fl.params},
+    }
+    out["checks"] = _checks(out, order, n)
+    return out
+
+
+def _checks(s: dict, order: list, n: int) -> dict:
+    wps = s["waypoints"]
+    sk = s["station_keeping"]
+    return {
+        "reached_in_order": n > 0 and order[:n] == list(range(1, n + 1)),
+        "within_coa": all(w["miss_distance_m"] is not None and w["miss_distance_m"] <= w["radius_m"] + _TOL
+                          for w in wps),
+        "within_depth_tol": all(w["depth_error_m"] is not None and w["depth_error_m"] < LIMITS["depth_tol_m"]
+                                for w in wps),
+        "station_keeping": sk["duration_s"] is not None and sk["duration_s"] >= LIMITS["station_keeping_s"] - 0.1
+        and sk["max_radius_m"] <= sk["neighbourhood_m"] + _TOL,
+        "thrust_limits": s["max_thrust_n"] is not None and s["max_thrust_n"] <= LIMITS["thrust_max_n"] + _TOL
+        and s["min_thrust_n"] >= LIMITS["thrust_min_n"] - _TOL,
+        "pitch_limit": s["max_abs_pitch_deg"] is not None and s["max_abs_pitch_deg"] <= LIMITS["pitch_max_deg"],
+    }
+
+
+def conclusions(runs: dict) -> dict:
+    """The paper's two conclusions from the runs present (keys 'pid', 'lqr', 'pid_beta0', 'lqr_beta0')."""
+    out = {}
+    pid, lqr = runs.get("pid"), runs.get("lqr")
+    if pid and lqr:
+        tp, tl = pid.get("mission_time_s"), lqr.get("mission_time_s")
+        out["pid_mission_time_s"], out["lqr_mission_time_s"] = tp, tl
+        out["lqr_faster_than_pid"] = tp is not None and tl is not None and tl < tp
+    for ctl in ("pid", "lqr"):
+        base, zero = runs.get(ctl), runs.get(f"{ctl}_beta0")
+        if base and zero:
+            ob, oz = base.get("overshoot_m"), zero.get("overshoot_m")
+            out[f"{ctl}_overshoot_m"], out[f"{ctl}_beta0_overshoot_m"] = ob, oz
+            out[f"{ctl}_beta_reduces_overshoot"] = ob is not None and oz is not None and ob < oz
+    return out
