@@ -1,0 +1,200 @@
+"""Fixed-step fourth-order Runge-Kutta integration of the plant.
+
+- ``Rk4(auv, dt_s, x0)``: one fixed step per ``step(thrust_n)``, the thrust held over the step
+- thruster dynamics (vehicle-file ``time_constant_s`` > 0): the four thrust states are integrated with the body
+- no per-step arrays: the stages run on plain floats and the state array ``x`` is written in place
+
+The same inputs give a bit-identical trajectory (no randomness, no adaptive steps, fixed operation order).
+
+Usage::
+
+    sim = Rk4(load_vehicle(), dt_s=0.005)      # at rest at the surface
+    for _ in range(200):
+        sim.step((60.0, 60.0, 0.0, 0.0))      # 1 s of half-power straight ahead
+    sim.x, sim.t_s, sim.steps
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl.vehicle import N_THRUSTERS, DoubleHullAuv
+
+__all__ = ["Rk4", "MAX_DT_S"]
+
+MAX_DT_S = 0.010   # physics step limit, s (issue 2 section 2)
+
+
+class Rk4:
+    """Classical RK4 on ``DoubleHullAuv`` with a fixed step.
+
+    Parameters
+    ----------
+    auv : DoubleHullAuv
+    dt_s : float
+        Step, s, in (0, 0.01].
+    x0 : array-like (12,), optional
+        Initial state [u v w p q r x y z phi theta psi]; None -> ``auv.rest_state()`` (at rest at the surface
+        at the origin, heading north, at its floating equilibrium).
+
+    Attributes
+    ----------
+    x : ndarray (12,)
+        Current state, updated in place by ``step``.
+    thrust_n : ndarray (4,)
+        Thrust the thrusters deliver now, N (equals the last command when thruster dynamics are off).
+    t_s : float
+        Simulation time, s (``steps * dt_s``, so it does not drift).
+    steps : int
+    """
+
+    def __init__(self, auv: DoubleHullAuv, dt_s: float = 0.005, x0=None):
+        dt_s = float(dt_s)
+        if not (0.0 < dt_s <= MAX_DT_S):
+            raise ValueError(f"dt_s must be in (0, {MAX_DT_S}] s, got {dt_s!r}")
+        self.auv = auv
+        self.dt_s = dt_s
+        self.x = np.zeros(12)
+        self.thrust_n = np.zeros(N_THRUSTERS)
+        self.t_s = 0.0
+        self.steps = 0
+        self.reset(x0)
+
+    def reset(self, x0=None) -> None:
+        """Back to t = 0 at ``x0`` (None -> rest at the surface), thrusters at zero."""
+        if x0 is None:
+            x0 = self.auv.rest_state()
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (12,):
+            raise ValueError(f"x0 must have 12 elements, got shape {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError("x0 must be finite")
+        self.x[:] = x0
+        self.thrust_n[:] = 0.0
+        self.t_s = 0.0
+        self.steps = 0
+
+    def step(self, thrust_n) -> None:
+        """Advance one step of ``dt_s`` with the commanded thrust of thrusters 0..3 (N) held over it.
+
+        Commands are clamped to [thrust_min_n, thrust_max_n]; NaN counts as 0.
+        """
+        auv = self.auv
+        lo, hi = auv.thrust_min_n, auv.thrust_max_n
+        c0, c1, c2, c3 = float(thrust_n[0]), float(thrust_n[1]), float(thrust_n[2]), float(thrust_n[3])
+        # clamp (NaN fails every comparison and becomes 0)
+        c0 = c0 if lo <= c0 <= hi else (hi if c0 > hi else lo if c0 < lo else 0.0)
+        c1 = c1 if lo <= c1 <= hi else (hi if c1 > hi else lo if c1 < lo else 0.0)
+        c2 = c2 if lo <= c2 <= hi else (hi if c2 > hi else lo if c2 < lo else 0.0)
+        c3 = c3 if lo <= c3 <= hi else (hi if c3 > hi else lo if c3 < lo else 0.0)
+        if auv.time_constant_s > 0.0:
+            self._step_lag(c0, c1, c2, c3)
+        else:
+            a, b = auv.arm_vertical_m, auv.arm_horizontal_m
+            self._step_tau(c0 + c1, c2 + c3, a * (c3 - c2), b * (c0 - c1))
+            tn = self.thrust_n
+            tn[0] = c0
+            tn[1] = c1
+            tn[2] = c2
+            tn[3] = c3
+        self.steps += 1
+        self.t_s = self.steps * self.dt_s
+
+    def _step_tau(self, X: float, Z: float, Mm: float, N: float) -> None:
+        """One RK4 step with tau = (X, 0, Z, 0, M, N) constant over the step."""
+        f = self.auv._rates
+        h = self.dt_s
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        u, v, w, p, q, r, xn, ye, z, ph, th, ps = self.x.tolist()
+        du1, dv1, dw1, dp1, dq1, dr1, dx1, dy1, dz1, df1, dt1, ds1 = f(
+            u, v, w, p, q, r, z, ph, th, ps, X, 0.0, Z, 0.0, Mm, N)
+        du2, dv2, dw2, dp2, dq2, dr2, dx2, dy2, dz2, df2, dt2, ds2 = f(
+            u + h2 * du1, v + h2 * dv1, w + h2 * dw1, p + h2 * dp1, q + h2 * dq1, r + h2 * dr1,
+            z + h2 * dz1, ph + h2 * df1, th + h2 * dt1, ps + h2 * ds1, X, 0.0, Z, 0.0, Mm, N)
+        du3, dv3, dw3, dp3, dq3, dr3, dx3, dy3, dz3, df3, dt3, ds3 = f(
+            u + h2 * du2, v + h2 * dv2, w + h2 * dw2, p + h2 * dp2, q + h2 * dq2, r + h2 * dr2,
+            z + h2 * dz2, ph + h2 * df2, th + h2 * dt2, ps + h2 * ds2, X, 0.0, Z, 0.0, Mm, N)
+        du4, dv4, dw4, dp4, dq4, dr4, dx4, dy4, dz4, df4, dt4, ds4 = f(
+            u + h * du3, v + h * dv3, w + h * dw3, p + h * dp3, q + h * dq3, r + h * dr3,
+            z + h * dz3, ph + h * df3, th + h * dt3, ps + h * ds3, X, 0.0, Z, 0.0, Mm, N)
+        self.x[:] = (u + h6 * (du1 + 2.0 * (du2 + du3) + du4),
+                     v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4),
+                     w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4),
+                     p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+                     q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+                     r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+                     xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4),
+                     ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4),
+                     z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4),
+                     ph + h6 * (df1 + 2.0 * (df2 + df3) + df4),
+                     th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4),
+                     _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4)))
+
+    def _step_lag(self, c0: float, c1: float, c2: float, c3: float) -> None:
+        """One RK4 step of the 12 body states and the 4 thrust states T_dot = (T_cmd - T) / time_constant_s."""
+        auv = self.auv
+        f = auv._rates
+        h = self.dt_s
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        k = 1.0 / auv.time_constant_s
+        a, b = auv.arm_vertical_m, auv.arm_horizontal_m
+        tn = self.thrust_n
+        ts = tn.tolist()
+        cmd = (c0, c1, c2, c3)
+        # the lag is linear with constant input: its RK4 stages in closed form
+        k1 = [(cmd[i] - ts[i]) * k for i in range(4)]
+        s2 = [ts[i] + h2 * k1[i] for i in range(4)]
+        k2 = [(cmd[i] - s2[i]) * k for i in range(4)]
+        s3 = [ts[i] + h2 * k2[i] for i in range(4)]
+        k3 = [(cmd[i] - s3[i]) * k for i in range(4)]
+        s4 = [ts[i] + h * k3[i] for i in range(4)]
+        k4 = [(cmd[i] - s4[i]) * k for i in range(4)]
+        stages = []
+        for t in (ts, s2, s3, s4):
+            stages.append((t[0] + t[1], t[2] + t[3], a * (t[3] - t[2]), b * (t[0] - t[1])))
+        u, v, w, p, q, r, xn, ye, z, ph, th, ps = self.x.tolist()
+        X, Z, Mm, N = stages[0]
+        du1, dv1, dw1, dp1, dq1, dr1, dx1, dy1, dz1, df1, dt1, ds1 = f(
+            u, v, w, p, q, r, z, ph, th, ps, X, 0.0, Z, 0.0, Mm, N)
+        X, Z, Mm, N = stages[1]
+        du2, dv2, dw2, dp2, dq2, dr2, dx2, dy2, dz2, df2, dt2, ds2 = f(
+            u + h2 * du1, v + h2 * dv1, w + h2 * dw1, p + h2 * dp1, q + h2 * dq1, r + h2 * dr1,
+            z + h2 * dz1, ph + h2 * df1, th + h2 * dt1, ps + h2 * ds1, X, 0.0, Z, 0.0, Mm, N)
+        X, Z, Mm, N = stages[2]
+        du3, dv3, dw3, dp3, dq3, dr3, dx3, dy3, dz3, df3, dt3, ds3 = f(
+            u + h2 * du2, v + h2 * dv2, w + h2 * dw2, p + h2 * dp2, q + h2 * dq2, r + h2 * dr2,
+            z + h2 * dz2, ph + h2 * df2, th + h2 * dt2, ps + h2 * ds2, X, 0.0, Z, 0.0, Mm, N)
+        X, Z, Mm, N = stages[3]
+        du4, dv4, dw4, dp4, dq4, dr4, dx4, dy4, dz4, df4, dt4, ds4 = f(
+            u + h * du3, v + h * dv3, w + h * dw3, p + h * dp3, q + h * dq3, r + h * dr3,
+            z + h * dz3, ph + h * df3, th + h * dt3, ps + h * ds3, X, 0.0, Z, 0.0, Mm, N)
+        self.x[:] = (u + h6 * (du1 + 2.0 * (du2 + du3) + du4),
+                     v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4),
+                     w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4),
+                     p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+                     q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+                     r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+                     xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4),
+                     ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4),
+                     z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4),
+                     ph + h6 * (df1 + 2.0 * (df2 + df3) + df4),
+                     th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4),
+                     _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4)))
+        tn[:] = (ts[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+                 ts[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+                 ts[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+                 ts[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]))
+
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """Heading to [-pi, pi) after a step (psi enters the model only through sin and cos)."""
+    if -_PI <= a < _PI:
+        return a
+    return (a + _PI) % _TWO_PI - _PI
