@@ -1,0 +1,1 @@
+"""MAVLink links of the firmware to the outside: the ground-station link (``gcs.GcsLink``) and its protocols."""

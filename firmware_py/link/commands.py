@@ -1,0 +1,250 @@
+"""MAVLink commands (COMMAND_LONG, COMMAND_INT) and the legacy SET_MODE message, vehicle side.
+
+- every COMMAND_LONG / COMMAND_INT addressed to this vehicle is answered by one COMMAND_ACK; an unknown command
+  at once with MAV_RESULT_UNSUPPORTED; a NaN parameter means "unset" (MAVSDK sends NaN for unused params)
+- supported: COMPONENT_ARM_DISARM, DO_SET_MODE, MISSION_START, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
+  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES
+- flight modes in ArduSub numbering (the HEARTBEAT custom_mode), and the PX4 main/sub-mode encoding that MAVSDK
+  sends to an autopilot it does not take for ArduPilot (``decode_mode``)
+
+Mode decoding (documented in docs/mavlink.md):
+
+1. A non-zero sub-mode (DO_SET_MODE param3, or bits 24-31 of a SET_MODE custom_mode) means PX4:
+   AUTO(4).MISSION(4) -> AUTO, AUTO(4).LOITER(3) -> POSHOLD.
+2. Otherwise an ArduSub mode number we implement is taken as such: STABILIZE 0, ALT_HOLD 2, AUTO 3, GUIDED 4,
+   SURFACE 9, POSHOLD 16, MANUAL 19.
+3. Otherwise a PX4 main mode: MANUAL 1 -> MANUAL, ALTCTL 2 -> ALT_HOLD, POSCTL 3 -> POSHOLD,
+   STABILIZED 7 -> STABILIZE.
+The one value both encodings use differently is 3 with no sub-mode (ArduSub AUTO, PX4 POSCTL): it follows the
+autopilot the HEARTBEAT announces (GCS_ARDUPILOT = 1: ArduSub AUTO; 0, a generic autopilot: PX4 POSCTL).
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import common as mavlink
+
+if TYPE_CHECKING:   # pragma: no cover
+    from firmware_py.link.gcs import GcsLink
+
+__all__ = ["CommandHandler", "decode_mode", "MODE_NAMES", "MODE_STABILIZE", "MODE_ALT_HOLD", "MODE_AUTO",
+           "MODE_GUIDED", "MODE_SURFACE", "MODE_POSHOLD", "MODE_MANUAL"]
+
+# ArduSub custom-mode numbers (the core's Mode constants use the same numbers)
+MODE_STABILIZE = 0
+MODE_ALT_HOLD = 2
+MODE_AUTO = 3
+MODE_GUIDED = 4
+MODE_SURFACE = 9
+MODE_POSHOLD = 16
+MODE_MANUAL = 19
+MODE_NAMES = {MODE_STABILIZE: "STABILIZE", MODE_ALT_HOLD: "ALT_HOLD", MODE_AUTO: "AUTO", MODE_GUIDED: "GUIDED",
+              MODE_SURFACE: "SURFACE", MODE_POSHOLD: "POSHOLD", MODE_MANUAL: "MANUAL"}
+
+# PX4 main modes and AUTO sub-modes (px4_custom_mode.h)
+PX4_MANUAL, PX4_ALTCTL, PX4_POSCTL, PX4_AUTO, PX4_STABILIZED = 1, 2, 3, 4, 7
+PX4_AUTO_LOITER, PX4_AUTO_MISSION = 3, 4
+_PX4_MAIN = {PX4_MANUAL: MODE_MANUAL, PX4_ALTCTL: MODE_ALT_HOLD, PX4_POSCTL: MODE_POSHOLD,
+             PX4_STABILIZED: MODE_STABILIZE}
+_PX4_AUTO_SUB = {PX4_AUTO_MISSION: MODE_AUTO, PX4_AUTO_LOITER: MODE_POSHOLD}
+
+ARM_FORCE_MAGIC = 21196     # COMPONENT_ARM_DISARM param2: arm/disarm whatever the checks say
+
+
+def _set(x: float) -> bool:
+    """A command parameter that was given (NaN = unset)."""
+    return x == x
+
+
+def _int(x: float, lo: int, hi: int) -> int | None:
+    """An integer-valued parameter within [lo, hi], else None (NaN, infinities, fractions, out of range)."""
+    if not (x == x and lo <= x <= hi) or x != math.floor(x):
+        return None
+    return int(x)
+
+
+def decode_mode(custom_mode: float, sub_mode: float, ardupilot: bool) -> int | None:
+    """The ArduSub-numbered mode meant by a DO_SET_MODE/SET_MODE, or None (see the module docstring)."""
+    main = _int(custom_mode, 0, 0xFFFFFFFF)
+    if main is None:
+        return None
+    sub = _int(sub_mode, 0, 0xFFFFFFFF) if _set(sub_mode) else 0
+    if sub is None:
+        return None
+    if sub != 0:
+        return _PX4_AUTO_SUB.get(sub) if main == PX4_AUTO else _PX4_MAIN.get(main)
+    if main == MODE_AUTO:
+        return MODE_AUTO if ardupilot else MODE_POSHOLD
+    if main in MODE_NAMES:
+        return main
+    return _PX4_MAIN.get(main)
+
+
+class CommandHandler:
+    """COMMAND_LONG / COMMAND_INT dispatch and SET_MODE for one link.
+
+    Usage::
+
+        cmds = CommandHandler(link)
+        cmds.handle(msg, wall_s)          # COMMAND_LONG, COMMAND_INT or SET_MODE
+    """
+
+    def __init__(self, link: "GcsLink"):
+        self.link = link
+        self.handlers = {
+            mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            mavlink.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            mavlink.MAV_CMD_MISSION_START: self._mission_start,
+            mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_mission_current,
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
+            mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
+            mavlink.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            mavlink.MAV_CMD_GET_HOME_POSITION: self._get_home_position,
+            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
+        }
+        self.acks = 0
+
+    def for_us(self, target_system: int, target_component: int) -> bool:
+        link = self.link
+        return target_system in (0, link.sysid) and target_component in (0, link.compid)
+
+    def handle_command(self, m, wall_s: float) -> None:
+        """COMMAND_LONG or COMMAND_INT: run the handler, answer with COMMAND_ACK."""
+        if not self.for_us(m.target_system, m.target_component):
+            return
+        if m.get_type() == "COMMAND_INT":
+            p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
+        else:
+            p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+        fn = self.handlers.get(m.command)
+        if fn is None:
+            result, after = mavlink.MAV_RESULT_UNSUPPORTED, None
+        else:
+            result, after = fn(p, m)
+        self.acks += 1
+        self.link.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        if after is not None:                 # the requested message follows its ACK
+            after()
+
+    # --- commands: each returns (MAV_RESULT, an action to run after the ACK or None) -----------------------
+    def _arm_disarm(self, p, m):
+        link = self.link
+        if not _set(p[0]) or p[0] not in (0.0, 1.0):
+            return mavlink.MAV_RESULT_DENIED, None
+        arm = p[0] == 1.0
+        force = _set(p[1]) and p[1] == ARM_FORCE_MAGIC
+        if arm and not force and not (link.health.plant_ok and not link.core.fault):
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Arming refused: no vehicle state (plant silent)")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
+        was = link.core.armed
+        link.core.arm(arm)
+        if link.core.armed != arm:
+            return mavlink.MAV_RESULT_FAILED, None
+        if was != arm:
+            link.statustext(mavlink.MAV_SEVERITY_INFO, "Armed" if arm else "Disarmed")
+        return mavlink.MAV_RESULT_ACCEPTED, None
+
+    def set_mode(self, mode: int | None, what: str) -> int:
+        link = self.link
+        if mode is None:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {what} not supported")
+            return mavlink.MAV_RESULT_DENIED
+        was = link.core.mode
+        if not link.core.set_mode(mode):
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {MODE_NAMES.get(mode, mode)} refused")
+            return mavlink.MAV_RESULT_DENIED
+        if was != mode:
+            link.statustext(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES.get(mode, mode)}")
+        link.missions.poll_events()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _do_set_mode(self, p, m):
+        base = p[0]
+        base = _int(base, 0, 255)
+        if base is None or not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_DENIED, None    # only custom modes (ArduSub numbers or PX4 main/sub)
+        mode = decode_mode(p[1], p[2], self.link.ardupilot)
+        return self.set_mode(mode, f"{p[1]:g}/{p[2]:g}"), None
+
+    def handle_set_mode(self, m, wall_s: float) -> None:
+        """Legacy SET_MODE message; answered like ArduPilot does, with a COMMAND_ACK for command id 11."""
+        if m.target_system not in (0, self.link.sysid):
+            return
+        cm = m.custom_mode
+        if cm > 0xFFFF:                          # PX4 packs main mode in bits 16-23 and sub-mode in 24-31
+            main, sub = (cm >> 16) & 0xFF, (cm >> 24) & 0xFF
+        else:
+            main, sub = cm, 0
+        if not m.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = mavlink.MAV_RESULT_DENIED
+        else:
+            result = self.set_mode(decode_mode(float(main), float(sub), self.link.ardupilot), f"{main}/{sub}")
+        self.link.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                       m.get_srcSystem(), m.get_srcComponent())
+
+    def _mission_start(self, p, m):
+        link = self.link
+        n = link.missions.store.count - 1
+        if n == 0:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Mission start refused: no mission")
+            return mavlink.MAV_RESULT_DENIED, None
+        first = _int(p[0], 0, n) if _set(p[0]) else 0
+        if first is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        first = max(first, 1)
+        result = self.set_mode(MODE_AUTO, "AUTO")
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            link.missions.set_current(first)
+            link.missions.poll_events()
+        return result, None
+
+    def _set_mission_current(self, p, m):
+        if not _set(p[0]) or p[0] == -1:
+            return mavlink.MAV_RESULT_ACCEPTED, None          # -1 / unset: no change of item
+        seq = _int(p[0], 0, 65535)
+        if seq is None or not self.link.missions.set_current(seq):
+            return mavlink.MAV_RESULT_DENIED, None
+        link = self.link
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.missions.send_current, link.vehicle_time_us)
+
+    def _set_message_interval(self, p, m):
+        msg_id = _int(p[0], 0, 0xFFFFFF)
+        if msg_id is None or not _set(p[1]):
+            return mavlink.MAV_RESULT_DENIED, None
+        ok = self.link.telemetry.set_interval(msg_id, p[1], self.link.vehicle_time_us)
+        return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
+
+    def _get_message_interval(self, p, m):
+        msg_id = _int(p[0], 0, 0xFFFFFF)
+        if msg_id is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        link = self.link
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(
+            link.mav.message_interval_send, msg_id, link.telemetry.interval_of(msg_id))
+
+    def _request_message(self, p, m):
+        msg_id = _int(p[0], 0, 0xFFFFFF)
+        if msg_id is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        link = self.link
+        if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.send_autopilot_version, 0)
+        other = _int(p[1], 0, 0xFFFFFF)
+        if msg_id == mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL and other is not None:
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(
+                link.mav.message_interval_send, other, link.telemetry.interval_of(other))
+        if msg_id in link.telemetry.streams:
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.telemetry.send_now(msg_id, link.vehicle_time_us)
+        return mavlink.MAV_RESULT_DENIED, None
+
+    def _get_home_position(self, p, m):
+        link = self.link
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.telemetry.send_now(
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION, link.vehicle_time_us)
+
+    def _request_capabilities(self, p, m):
+        if _set(p[0]) and p[0] == 0:
+            return mavlink.MAV_RESULT_ACCEPTED, None            # param1 0: "do not send"
+        link = self.link
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.send_autopilot_version, 0)

@@ -1,0 +1,318 @@
+"""Telemetry to the ground station, paced in vehicle time.
+
+- the stream table: one row per periodic message (MAVLink id, default interval), each interval changeable by
+  MAV_CMD_SET_MESSAGE_INTERVAL and read by MAV_CMD_GET_MESSAGE_INTERVAL
+- pacing in VEHICLE time (the ``vehicle_time_us`` the process passes in: simulation time in lockstep), so a log
+  recorded at 50x speed-up has the same density per simulated second as one recorded in real time;
+  ``time_boot_ms``/``time_usec`` fields carry vehicle time
+- HEARTBEAT, SYS_STATUS and the perf NAMED_VALUE_FLOATs also go out at least once per WALL second, so a ground
+  station sees the vehicle (and its failsafe state) while the vehicle clock stands still (plant silent in lockstep)
+- a late stream resyncs (next = now + interval) instead of bursting; a backwards vehicle clock (plant restarted)
+  restarts every stream
+- builders for every message the link sends from the vehicle state (``build_*``: also used by REQUEST_MESSAGE)
+
+Default intervals (vehicle time): position and attitude 10 Hz, thrusts 10 Hz, VFR_HUD and NAV_CONTROLLER_OUTPUT
+5 Hz, HEARTBEAT, SYS_STATUS, SYSTEM_TIME, MISSION_CURRENT and the perf values 1 Hz, HOME_POSITION 0.2 Hz.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Callable
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from firmware_py import geo
+
+if TYPE_CHECKING:   # pragma: no cover
+    from firmware_py.link.gcs import GcsLink
+
+__all__ = ["Stream", "Telemetry", "DEFAULT_INTERVALS_US", "ned_velocity", "PERF_NAMES", "pwm_from_command"]
+
+# MAVLink message id -> default interval in vehicle microseconds
+DEFAULT_INTERVALS_US: dict[int, int] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1_000_000,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1_000_000,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 100_000,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 100_000,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 100_000,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 200_000,
+    mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 200_000,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1_000_000,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 100_000,
+    mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 100_000,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5_000_000,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1_000_000,
+}
+# streams that also go out once per wall second while the vehicle clock is slower than the wall clock
+_WALL_FLOOR_IDS = frozenset((mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                             mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT))
+_WALL_FLOOR_S = 1.0
+MIN_INTERVAL_US = 1_000          # SET_MESSAGE_INTERVAL is clamped to 1 kHz (the link runs at the loop rate at most)
+
+# NAMED_VALUE_FLOAT names (<= 10 characters) and the Perf attributes they carry
+PERF_NAMES: tuple[tuple[str, str], ...] = (
+    ("LOOP_HZ", "loop_hz"),          # control ticks per wall second, last 1 s window
+    ("LOAD", "load"),                # busy fraction of the loop, 0..1
+    ("WAKE_P50", "wake_p50_us"),     # wake-up lateness percentiles, us, last window
+    ("WAKE_P99", "wake_p99_us"),
+    ("WAKE_MAX", "wake_max_us"),
+    ("OVERRUNS", "overruns"),        # task runs over budget since start
+    ("SLIPS", "slips"),              # late-by-a-period ticks since start (schedule resynced)
+    ("GC_COUNT", "gc_count"),        # garbage collections since start
+)
+
+_SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | mavlink.MAV_SYS_STATUS_AHRS)
+_CONTROL = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+            | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL)
+_MOTORS = mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+_U32 = 0xFFFFFFFF
+
+
+def ned_velocity(phi: float, theta: float, psi: float, u: float, v: float, w: float) -> tuple[float, float, float]:
+    """Body FRD velocity (u, v, w) rotated to NED by the zyx Euler angles: v_ned = R(phi, theta, psi) v_body."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    vn = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
+    ve = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
+    vd = -st * u + sf * ct * v + cf * ct * w
+    return vn, ve, vd
+
+
+def pwm_from_command(c: float) -> int:
+    """Normalized thruster command [-1, 1] -> PWM us: 1500 neutral, 1900 full forward, 1100 full reverse."""
+    if c != c:
+        return 1500
+    c = 1.0 if c > 1.0 else -1.0 if c < -1.0 else c
+    return int(round(1500.0 + 400.0 * c))
+
+
+def _clamp_int(x: float, lo: int, hi: int) -> int:
+    """Round to an integer field; NaN -> 0, out of range (infinities too) -> the nearest bound."""
+    if x != x:
+        return 0
+    if x >= hi:
+        return hi
+    if x <= lo:
+        return lo
+    return int(round(x))
+
+
+def _i16(x: float) -> int:
+    return _clamp_int(x, -32768, 32767)
+
+
+def _u16(x: float) -> int:
+    return _clamp_int(x, 0, 65535)
+
+
+def _i32(x: float) -> int:
+    return _clamp_int(x, -2147483648, 2147483647)
+
+
+def _deg360(rad: float) -> float:
+    d = math.degrees(rad) % 360.0
+    return 0.0 if d >= 360.0 else d
+
+
+class Stream:
+    """One periodic message: its interval (0 = off) and next due vehicle time."""
+    __slots__ = ("msg_id", "name", "default_us", "interval_us", "next_us", "wall_floor", "next_wall_s", "send", "sent")
+
+    def __init__(self, msg_id: int, default_us: int, send: Callable[[int, float], None]):
+        self.msg_id = msg_id
+        self.name = mavlink.mavlink_map[msg_id].msgname
+        self.default_us = default_us
+        self.interval_us = default_us
+        self.next_us = 0
+        self.wall_floor = msg_id in _WALL_FLOOR_IDS
+        self.next_wall_s = -math.inf
+        self.send = send
+        self.sent = 0
+
+
+class Telemetry:
+    """The periodic streams of one ground-station link.
+
+    Usage::
+
+        tel = Telemetry(link)
+        tel.update(vehicle_time_us, wall_s)         # every link update: sends what is due
+        tel.set_interval(msg_id, interval_us)       # SET_MESSAGE_INTERVAL: -1 off, 0 default, > 0 interval
+        tel.send_now(msg_id, vehicle_time_us)       # REQUEST_MESSAGE
+    """
+
+    def __init__(self, link: "GcsLink"):
+        self.link = link
+        self.core = link.core
+        builders = {
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: link.send_heartbeat,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: self.send_sys_status,
+            mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: self.send_system_time,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: self.send_attitude,
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.send_local_position,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.send_global_position,
+            mavlink.MAVLINK_MSG_ID_VFR_HUD: self.send_vfr_hud,
+            mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.send_nav_controller,
+            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: link.missions.send_current,
+            mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.send_servo_output,
+            mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.send_actuator_output,
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION: self.send_home_position,
+            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self.send_perf,
+        }
+        self.streams: dict[int, Stream] = {mid: Stream(mid, DEFAULT_INTERVALS_US[mid], fn) for mid, fn in builders.items()}
+        self._list = list(self.streams.values())
+        self.next_any_us = 0              # earliest next_us of any enabled stream (cheap "nothing due" test)
+        self.next_wall_s = -math.inf      # earliest wall floor
+        self._last_us = -1
+
+    # --- pacing -------------------------------------------------------------------------------------------
+    def update(self, now_us: int, wall_s: float) -> None:
+        if now_us < self._last_us:                    # vehicle clock went backwards: plant restarted
+            for s in self._list:
+                s.next_us = now_us
+            self.next_any_us = now_us
+        self._last_us = now_us
+        if now_us < self.next_any_us and wall_s < self.next_wall_s:
+            return
+        next_any = 1 << 62
+        next_wall = math.inf
+        for s in self._list:
+            if s.interval_us <= 0:
+                continue
+            due = now_us >= s.next_us
+            if not due and s.wall_floor and wall_s >= s.next_wall_s:
+                due = True
+            if due:
+                self._emit(s, now_us)
+                nxt = s.next_us + s.interval_us
+                s.next_us = nxt if nxt > now_us else now_us + s.interval_us
+                s.next_wall_s = wall_s + _WALL_FLOOR_S
+            if s.next_us < next_any:
+                next_any = s.next_us
+            if s.wall_floor and s.next_wall_s < next_wall:
+                next_wall = s.next_wall_s
+        self.next_any_us = next_any
+        self.next_wall_s = next_wall
+
+    def _emit(self, s: Stream, now_us: int) -> None:
+        s.sent += 1
+        self.link.guarded_send(s.send, now_us)
+
+    def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 disables, 0 restores the default, > 0 sets it (us). False: no such stream."""
+        s = self.streams.get(msg_id)
+        if s is None or not math.isfinite(interval_us):
+            return False
+        if interval_us < 0:
+            if interval_us != -1:
+                return False
+            s.interval_us = 0
+        elif interval_us == 0:
+            s.interval_us = s.default_us
+        else:
+            s.interval_us = max(MIN_INTERVAL_US, int(interval_us))
+        s.next_us = now_us                                  # the new rate starts at once
+        self.next_any_us = min(self.next_any_us, now_us)
+        return True
+
+    def interval_of(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL.interval_us: the interval, -1 when disabled, 0 when not a stream (spec meaning)."""
+        s = self.streams.get(msg_id)
+        if s is None:
+            return 0
+        return s.interval_us if s.interval_us > 0 else -1
+
+    def send_now(self, msg_id: int, now_us: int) -> bool:
+        s = self.streams.get(msg_id)
+        if s is None:
+            return False
+        self.link.guarded_send(s.send, now_us)
+        return True
+
+    # --- builders -----------------------------------------------------------------------------------------
+    def send_sys_status(self, now_us: int) -> None:
+        link, core, health = self.link, self.core, self.link.health
+        sensors_ok = _SENSORS if health.plant_ok else 0
+        control_enabled = _CONTROL if core.armed else 0
+        motors_ok = 0 if core.fault else _MOTORS
+        load = link.perf.load if link.perf is not None else 0.0
+        link.mav.sys_status_send(
+            _SENSORS | _CONTROL | _MOTORS, _SENSORS | control_enabled | _MOTORS,
+            sensors_ok | _CONTROL | motors_ok,
+            _u16(load * 1000.0),            # 0.1 %
+            65535, -1, -1,                  # no battery model: voltage unknown, current and remaining unknown
+            _u16(link.conn.packet_loss() * 100.0),   # drop rate of what the ground station sent, 0.01 %
+            _u16(link.stats.rx_bad),
+            _u16(link.stats.rx_unexpected), _u16(health.plant_bad), _u16(health.plant_timeouts),
+            _u16(link.stats.tx_dropped))
+
+    def send_system_time(self, now_us: int) -> None:
+        self.link.mav.system_time_send(int(time.time() * 1e6), (now_us // 1000) & _U32)
+
+    def send_attitude(self, now_us: int) -> None:
+        st = self.core.state
+        self.link.mav.attitude_send((now_us // 1000) & _U32, st.phi, st.theta, st.psi, st.p, st.q, st.r)
+
+    def send_local_position(self, now_us: int) -> None:
+        st = self.core.state
+        vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
+        self.link.mav.local_position_ned_send((now_us // 1000) & _U32, st.x, st.y, st.z, vn, ve, vd)
+
+    def send_global_position(self, now_us: int) -> None:
+        st, link = self.core.state, self.link
+        lat, lon = geo.global_from_ned(st.x, st.y, link.home_lat_deg, link.home_lon_deg)
+        vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
+        alt_mm = _i32(-st.z * 1000.0)     # home at the surface at AMSL 0: AMSL and relative altitude agree
+        link.mav.global_position_int_send((now_us // 1000) & _U32, _i32(lat * 1e7), _i32(lon * 1e7), alt_mm, alt_mm,
+                                          _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
+                                          _u16(_deg360(st.psi) * 100.0) % 36000)
+
+    def send_vfr_hud(self, now_us: int) -> None:
+        st, out = self.core.state, self.core.out
+        vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
+        throttle = 50.0 * (abs(out.command.item(0)) + abs(out.command.item(1)))   # mean horizontal command, %
+        self.link.mav.vfr_hud_send(st.u, math.hypot(vn, ve), _i16(_deg360(st.psi)) % 360, _u16(throttle),
+                                   -st.z, -vd)
+
+    def send_nav_controller(self, now_us: int) -> None:
+        core, link = self.core, self.link
+        st, sp = core.state, core.setpoint
+        target_bearing = 0.0
+        seq = core.current_seq
+        if 0 <= seq < link.missions.store.count - 1:
+            it = link.missions.store.item(seq + 1)
+            target_bearing = math.degrees(math.atan2(it.east_m - st.y, it.north_m - st.x))
+        link.mav.nav_controller_output_send(
+            0.0, math.degrees(sp.theta_r), _i16(math.degrees(sp.psi_r)), _i16(target_bearing),
+            _u16(sp.dist_m), st.z - sp.z_r,    # alt_error = altitude target - altitude = z - z_r (depth error)
+            sp.u_d - st.u, sp.xtrack_m)
+
+    def send_servo_output(self, now_us: int) -> None:
+        c = self.core.out.command
+        self.link.mav.servo_output_raw_send(now_us & _U32, 0, pwm_from_command(c.item(0)), pwm_from_command(c.item(1)),
+                                            pwm_from_command(c.item(2)), pwm_from_command(c.item(3)), 0, 0, 0, 0)
+
+    def send_actuator_output(self, now_us: int) -> None:
+        t = self.core.out.thrust_n
+        values = [t.item(0), t.item(1), t.item(2), t.item(3)] + [0.0] * 28
+        self.link.mav.actuator_output_status_send(now_us, 0b1111, values)
+
+    def send_home_position(self, now_us: int) -> None:
+        link = self.link
+        link.mav.home_position_send(_i32(link.home_lat_deg * 1e7), _i32(link.home_lon_deg * 1e7), 0, 0.0, 0.0, 0.0,
+                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, now_us)
+
+    def send_perf(self, now_us: int) -> None:
+        perf = self.link.perf
+        if perf is None:
+            return
+        ms = (now_us // 1000) & _U32
+        for name, attr in PERF_NAMES:
+            v = getattr(perf, attr)
+            self.link.mav.named_value_float_send(ms, name.encode(), float(v))
