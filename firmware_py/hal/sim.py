@@ -11,8 +11,10 @@
   ``mode`` MAV_MODE_FLAG_CUSTOM_MODE_ENABLED plus SAFETY_ARMED when armed, ``controls[0..3]`` = ``core.out.command``
   (zero while disarmed, in failsafe, or after the core's NaN guard tripped), ``controls[4..15]`` = 0.
 - HEARTBEAT to the plant at start and at 1 Hz (wall time).
-- Plant silence longer than ``timeout_s`` (wall time, also in lockstep) after a state was seen: thrust zero,
-  ``Health.plant_ok`` False and FAILSAFE_PLANT set, a STATUSTEXT; the next new state clears it.
+- Plant silence longer than ``timeout_s`` (wall time, also in lockstep) after a state was seen: thrust zero
+  (``core.out`` zeroed by a core step on the now invalid state, which also resets the controllers, and a zero
+  HIL_ACTUATOR_CONTROLS), ``Health.plant_ok`` False and FAILSAFE_PLANT set, a STATUSTEXT; the next new state
+  clears it. Before the first state there is no failsafe, only ``plant_ok`` False (waiting for the plant).
 - Malformed datagrams (bad CRC, junk, unknown ids), non-finite or badly framed states, and messages we do not
   use are counted (``Health.plant_bad``, ``counters``) and dropped.
 
@@ -22,9 +24,7 @@ HEARTBEAT goes through pymavlink and shares its sequence counter.
 from __future__ import annotations
 
 import math
-import os
 import select
-import stat
 import struct
 import sys
 import time
@@ -36,6 +36,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from ..clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
 from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
 from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
+from .urls import LinkOpenError, check_url
 
 __all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL"]
 
@@ -52,33 +53,6 @@ _HIL_MODE_OFFSET = PAYLOAD_OFFSET + 8 + 8 + 16 * 4             # mode, the last 
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED                    # 128
 _CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED            # 1
 _LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP       # 1
-_NET_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
-
-
-class LinkOpenError(ValueError):
-    """A connection string that cannot be opened; the message is one line."""
-
-
-def check_url(url: str, what: str = "link") -> None:
-    """Refuse what pymavlink would misread (a log file, a missing device); one-line ``LinkOpenError``."""
-    if not isinstance(url, str) or not url:
-        raise LinkOpenError(f"{what}: empty connection string")
-    if url.startswith(_NET_PREFIXES):
-        rest = url.split(":", 1)[1]
-        host, sep, port = rest.rpartition(":")
-        if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise LinkOpenError(f"{what}: {url!r} is not PREFIX:HOST:PORT with a port in 1..65535")
-        return
-    device, _, baud = url.partition(",")
-    if baud and not (baud.isdigit() and int(baud) > 0):
-        raise LinkOpenError(f"{what}: {url!r}: baud rate {baud!r} is not a positive integer")
-    try:
-        st = os.stat(device)
-    except OSError:
-        raise LinkOpenError(f"{what}: {url!r} is neither udpin:/udpout:/tcp:HOST:PORT nor an existing serial "
-                            f"device") from None
-    if not stat.S_ISCHR(st.st_mode):
-        raise LinkOpenError(f"{what}: {device!r} is not a serial (character) device")
 
 
 def open_connection(url: str, sysid: int, compid: int, what: str = "link"):
@@ -315,6 +289,7 @@ class SimLink:
             health.plant_timeouts += 1
             health.failsafe |= FAILSAFE_PLANT
             self.core.state.valid = False
+            self.core.step(self.clock.nominal_dt_s)   # an invalid state: the core zeroes out and resets its loops
             text = f"plant silent > {self.timeout_s:g} s: thrust zero"
             health.reason = text
             self.send_zero()

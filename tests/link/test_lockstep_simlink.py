@@ -208,6 +208,7 @@ def test_silence_failsafe_zero_thrust_and_recovery(rig):
     link.check(t_last + 0.5)                                   # 0.5 s > 0.3 s of silence
     assert not health.plant_ok and health.failsafe & FAILSAFE_PLANT
     assert health.plant_timeouts == 1 and not core.state.valid
+    assert list(core.out.command) == [0.0] * 4 and list(core.out.thrust_n) == [0.0] * 4
     zero = plant.recv()
     assert zero is not None and zero.controls[:4] == [0.0] * 4
     assert zero.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED     # still armed: only the thrust is cut

@@ -1,0 +1,338 @@
+"""``python -m firmware_py`` / ``auv-firmware``: the autopilot process.
+
+- Loads the parameter table (built-in defaults <- gains file for the PID gains <- ``--params FILE`` <- ``--param
+  NAME=VALUE`` <- the option shortcuts ``--rate``/``--controller``) and the gains file, builds the core.
+- Connects the plant (``--sim``, HIL over MAVLink) and the ground station (``--gcs``).
+- Runs the task table: the control step on every tick, the ground-station link, plant heartbeat, failsafe
+  supervision and the 1 Hz timing report at their own rates (``scheduler.py``; ``docs/firmware.md``).
+  Lockstep (default): one tick per new plant stamp, no sleeping, the socket is waited on with a short timeout.
+  Real time (``--realtime``): absolute deadlines on the monotonic clock, sleep then spin.
+- SIGINT/SIGTERM: thrust to zero (a zero HIL_ACTUATOR_CONTROLS, disarmed), a last STATUSTEXT, the timing table
+  (``--perf``), exit 0. A bad argument or file: one line on stderr, exit 2.
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import signal
+import sys
+import time
+
+import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
+
+__all__ = ["main", "build_parser", "MODE_NAMES", "DEFAULT_HOME", "DEFAULT_GCS_URL"]
+
+DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
+DEFAULT_HOME = (38.40, -9.30)      # off Cascais, Portugal: open Atlantic water near CEiiA's test area; at the surface
+MODE_NAMES = {"MANUAL": 19, "STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "POSHOLD": 16, "SURFACE": 9}
+IDLE_WAIT_S = 0.02                 # lockstep: longest block on the plant socket before the wall-paced tasks run
+PLANT_CHECK_HZ = 20.0              # failsafe supervision rate (wall)
+
+
+class UsageError(Exception):
+    """A bad command line or input file: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):          # one line, no usage block
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="auv-firmware", description="Autopilot of the double-hull AUV (guidance, PID/LQR control, "
+                "allocation) in a fixed-rate loop, flying a HIL plant over MAVLink and serving a ground station.")
+    p.add_argument("--sim", default=None, metavar="URL",
+                   help="plant link, a pymavlink connection string (default udpout:127.0.0.1:4560)")
+    p.add_argument("--gcs", default=DEFAULT_GCS_URL, metavar="URL",
+                   help=f"ground-station link: udpout:/udpin:/tcp:HOST:PORT or a serial device /dev/ttyX[,BAUD] "
+                        f"(default {DEFAULT_GCS_URL})")
+    p.add_argument("--params", metavar="FILE", help="parameter file (TOML: [GROUP] KEY = value)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set one parameter (repeatable; applied after --params)")
+    p.add_argument("--gains", metavar="FILE", help="gains file (default: the packaged data/gains.toml)")
+    p.add_argument("--home", default=None, metavar="LAT,LON",
+                   help=f"home position at the surface, degrees (default {DEFAULT_HOME[0]},{DEFAULT_HOME[1]})")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
+                      help="tick on the plant's ODOMETRY stamps: the plant owns time (default)")
+    mode.add_argument("--realtime", dest="lockstep", action="store_false",
+                      help="tick on the wall clock at LOOP_RATE (absolute deadlines, sleep then spin)")
+    p.add_argument("--rate", type=float, metavar="HZ", help="loop rate, Hz (sets LOOP_RATE; 1..1000)")
+    p.add_argument("--controller", choices=("pid", "lqr"), help="controller (sets CTL_TYPE)")
+    p.add_argument("--arm", action="store_true", help="arm at start")
+    p.add_argument("--mode", metavar="MODE",
+                   help="flight mode at start: " + ", ".join(MODE_NAMES) + " or its ArduSub number")
+    p.add_argument("--perf", action="store_true", help="print the timing table on exit")
+    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N (skipped if not permitted)")
+    p.add_argument("--fifo", action="store_true", help="SCHED_FIFO priority 50 (quietly skipped if not permitted)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds (wall)")
+    p.add_argument("--sysid", type=int, default=1, metavar="ID", help="MAVLink system id (default 1)")
+    return p
+
+
+def _parse_home(text: str | None) -> tuple[float, float]:
+    if text is None:
+        return DEFAULT_HOME
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lat, lon = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"--home {text!r}: expected LAT,LON in degrees, e.g. 38.40,-9.30") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise UsageError(f"--home {text!r}: latitude must be in [-90, 90] and longitude in [-180, 180]")
+    return lat, lon
+
+
+def _parse_mode(text: str) -> int:
+    key = text.strip().upper()
+    if key in MODE_NAMES:
+        return MODE_NAMES[key]
+    try:
+        n = int(key)
+    except ValueError:
+        n = -1
+    if n not in MODE_NAMES.values():
+        raise UsageError(f"--mode {text!r}: not one of {', '.join(MODE_NAMES)} or their ArduSub numbers")
+    return n
+
+
+def _param_assignments(items: list[str]) -> list[tuple[str, float]]:
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        try:
+            if not sep or not name:
+                raise ValueError
+            v = float(value)
+        except ValueError:
+            raise UsageError(f"--param {item!r}: expected NAME=VALUE with a number") from None
+        out.append((name, v))
+    return out
+
+
+class Firmware:
+    """Everything wired together; ``run()`` until stopped, then ``shutdown()``."""
+
+    def __init__(self, args):
+        # cheap checks first: a bad command line is refused before numpy and pymavlink are imported
+        from .hal.urls import LinkOpenError, check_url
+        self.args = args
+        home = _parse_home(args.home)
+        if not 1 <= args.sysid <= 255:
+            raise UsageError(f"--sysid {args.sysid}: must be 1..255")
+        if args.cpu is not None and args.cpu < 0:
+            raise UsageError(f"--cpu {args.cpu}: must be a CPU index >= 0")
+        if args.duration is not None and not args.duration > 0.0:
+            raise UsageError(f"--duration {args.duration}: must be > 0 s")
+        mode = None if args.mode is None else _parse_mode(args.mode)
+        assignments = _param_assignments(args.param)
+        sim_url = args.sim or DEFAULT_SIM_URL
+        try:
+            check_url(sim_url, "--sim")
+            check_url(args.gcs, "--gcs")
+        except LinkOpenError as e:
+            raise UsageError(str(e)) from None
+
+        from .core import AutopilotCore
+        from .gains import GainsError, load_gains
+        from .hal.sim import SimLink
+        from .link.gcs import GcsLink, declare_link_params
+        from .params import ParamError, build_default_table
+        from .perf import Perf
+        from .process_params import declare_process_params
+        from .topics import Health
+
+        try:
+            gains = load_gains(args.gains)
+        except GainsError as e:
+            raise UsageError(str(e)) from None
+        try:
+            params = build_default_table(gains)
+            declare_process_params(params)
+            declare_link_params(params)          # before the file: it may set FS_GCS_* and MIS_* too
+            if args.params:
+                params.load_toml(args.params)
+            for name, v in assignments:
+                try:
+                    params.set(name, v)
+                except ParamError as e:
+                    raise UsageError(f"--param: {e}") from None
+            if args.rate is not None:
+                try:
+                    params.set("LOOP_RATE", args.rate)
+                except ParamError as e:
+                    raise UsageError(f"--rate: {e}") from None
+            if args.controller is not None:
+                params.set("CTL_TYPE", 0.0 if args.controller == "pid" else 1.0)
+        except ParamError as e:
+            raise UsageError(str(e)) from None
+
+        self.params = params
+        self.core = core = AutopilotCore(params, gains)
+        if mode is not None and not core.set_mode(mode):
+            raise UsageError(f"--mode {args.mode!r}: mode {mode} cannot be entered at start (AUTO needs a mission)")
+        self.health = Health()
+        self.lockstep = bool(args.lockstep)
+        rate = params.get("LOOP_RATE")
+        self.perf = Perf(rate)
+        self.wall = time.monotonic
+        try:
+            self.plant = SimLink(sim_url, core, self.health, self.perf, lockstep=self.lockstep,
+                                 timeout_s=params.get("PLANT_TIMEOUT"), rate_hz=rate, sysid=args.sysid)
+        except ValueError as e:        # LinkOpenError: the device or port could not be opened
+            raise UsageError(str(e)) from None
+        try:
+            self.gcs = GcsLink(args.gcs, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid)
+        except (OSError, ValueError) as e:     # LinkError names the link already
+            self.plant.close()
+            text = str(e)
+            raise UsageError(text if text.startswith("--gcs") else f"--gcs {args.gcs}: {text}") from None
+        self.plant.notify = self._notify
+        if args.arm:
+            core.arm(True)
+        self._build_scheduler(rate)
+        params.on_change(self._on_param)
+        self.stop_reason = None
+        self._t_boot = self.wall()
+
+    # --- tasks --------------------------------------------------------------------------------------------
+    def _build_scheduler(self, rate: float) -> None:
+        from .clock import MonotonicClock
+        from .scheduler import Scheduler, Task
+        period_us = 1e6 / rate
+        tasks = (
+            Task("control", 0.0, min(2000.0, 0.25 * period_us), self._control),
+            Task("gcs_link", self.params.get("LINK_RATE"), 2000.0, self._gcs_update),
+            Task("plant_hb", 1.0, 500.0, self.plant.heartbeat, wall=True),
+            Task("failsafe", PLANT_CHECK_HZ, 300.0, self._supervise, wall=True),
+            Task("perf", 1.0, 1000.0, self._report, wall=True),
+        )
+        self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6)
+        self.sched = Scheduler(tasks, rate, self.clock, self.perf)
+        self.plant.on_tick = self.sched.tick
+        self.plant.on_reset = self.sched.rebase
+
+    def _control(self, dt_s: float) -> None:
+        """Every tick: the core step on the state just received, then the command out at once (ArduSub order)."""
+        try:
+            if self.health.plant_ok:
+                self.core.step(dt_s)
+        finally:
+            self.plant.send_actuators()
+
+    def _vehicle_time_us(self) -> int:
+        if self.lockstep:
+            return self.plant.stamp_us
+        return int((self.wall() - self._t_boot) * 1e6)
+
+    def _gcs_update(self, dt_s: float) -> None:
+        self.gcs.update(self._vehicle_time_us(), self.wall())
+
+    def _supervise(self, dt_s: float) -> None:
+        self.plant.check(self.wall())
+
+    def _report(self, dt_s: float) -> None:
+        if self.perf.report(self.wall()) > 0:
+            self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING
+
+    def _notify(self, severity: int, text: str) -> None:
+        print(f"firmware: {text}", file=sys.stderr)
+        self.gcs.statustext(severity, text)
+
+    def _on_param(self, name: str, value: float) -> None:
+        """Slow path: process parameters that change the loop while it runs."""
+        if name == "LOOP_RATE" and not self.lockstep:
+            self.sched.set_rate(value)
+        elif name == "LOOP_SPIN_US":
+            self.clock.spin_s = value * 1e-6
+        elif name == "PLANT_TIMEOUT":
+            self.plant.timeout_s = value
+
+    # --- run ----------------------------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        if self.stop_reason is None:
+            self.stop_reason = reason
+
+    def run(self) -> None:
+        from .clock import realtime_setup
+        args = self.args
+        rt = realtime_setup(cpu=args.cpu, fifo=args.fifo)
+        for note in rt["notes"]:
+            if args.cpu is not None and "cpu" in note:
+                print(f"firmware: {note}", file=sys.stderr)       # an explicit --cpu that failed is worth a line
+        self.realtime_applied = rt
+        plant, sched, wall = self.plant, self.sched, self.wall
+        end = math.inf if args.duration is None else wall() + args.duration
+        plant.heartbeat()                     # udpout: our first datagram tells the plant where we are
+        # start-up garbage is frozen out of the collector; from here on the loop creates no cycles
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        self.perf.gc_hook_install()
+        sched.start(wall_s=wall())
+        self.perf.report(wall())
+        if self.lockstep:
+            while self.stop_reason is None:
+                plant.poll(IDLE_WAIT_S)
+                now = wall()
+                sched.idle(now)
+                if now >= end:
+                    self.request_stop("duration")
+        else:
+            while self.stop_reason is None:
+                sched.wait_next()
+                plant.poll(0.0)               # drain: the latest state is in core.state
+                t = sched.tick_t
+                sched.tick(t - sched.t0, sched.tick_dt, t)
+                if t >= end:
+                    self.request_stop("duration")
+
+    def shutdown(self) -> None:
+        """Thrust to zero, a last STATUSTEXT, close the links."""
+        self.perf.gc_hook_remove()
+        try:
+            self.core.arm(False)
+            self.plant.send_zero()
+        except OSError:
+            pass
+        try:
+            self.gcs.statustext(5, f"firmware stopping ({self.stop_reason})")   # MAV_SEVERITY_NOTICE
+        except OSError:
+            pass
+        self.gcs.close()
+        self.plant.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        fw = Firmware(args)
+    except UsageError as e:
+        print(f"auv-firmware: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 0
+
+    def on_signal(signum, frame):
+        fw.request_stop(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        fw.run()
+    finally:
+        fw.shutdown()
+        if args.perf:
+            print(fw.perf.table(), flush=True)
+    print(f"firmware: stopped ({fw.stop_reason}): {fw.perf.ticks} ticks, plant rx {fw.health.plant_rx}, "
+          f"dup {fw.health.plant_dup}, bad {fw.health.plant_bad}, timeouts {fw.health.plant_timeouts}",
+          file=sys.stderr, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""``python -m firmware_py`` refuses bad arguments and files with one line naming the problem, exit code 2."""
+from __future__ import annotations
+
+import pytest
+
+from tests.conftest import PYTHON
+
+FW = [PYTHON, "-m", "firmware_py"]
+
+
+def cases(tmp_path):
+    bad_toml = tmp_path / "bad.toml"
+    bad_toml.write_text("[LOOP\nRATE = 50\n")
+    unknown_key = tmp_path / "unknown.toml"
+    unknown_key.write_text("[LOOP]\nRATE = 50\nSPEED = 3\n")
+    out_of_range = tmp_path / "range.toml"
+    out_of_range.write_text("[PLANT]\nTIMEOUT = -4\n")
+    bad_gains = tmp_path / "gains.toml"
+    bad_gains.write_text("format_version = 99\n")
+    return [
+        (["--rate", "abc"], "--rate"),
+        (["--rate", "5000"], "LOOP_RATE"),
+        (["--param", "NO_SUCH_PARAM=1"], "NO_SUCH_PARAM"),
+        (["--param", "LOOP_RATE"], "NAME=VALUE"),
+        (["--param", "PLANT_TIMEOUT=nan"], "PLANT_TIMEOUT"),
+        (["--params", str(tmp_path / "missing.toml")], "missing.toml"),
+        (["--params", str(bad_toml)], "bad.toml"),
+        (["--params", str(unknown_key)], "LOOP_SPEED"),
+        (["--params", str(out_of_range)], "PLANT_TIMEOUT"),
+        (["--gains", str(tmp_path / "nogains.toml")], "nogains.toml"),
+        (["--gains", str(bad_gains)], "gains.toml"),
+        (["--home", "100,0"], "--home"),
+        (["--home", "38.4"], "--home"),
+        (["--sim", "nonsense"], "--sim"),
+        (["--sim", "udpout:127.0.0.1"], "--sim"),
+        (["--gcs", "/etc/hostname"], "--gcs"),
+        (["--mode", "FLY"], "--mode"),
+        (["--mode", "77"], "--mode"),
+        (["--controller", "mpc"], "--controller"),
+        (["--cpu", "-1"], "--cpu"),
+        (["--duration", "0"], "--duration"),
+        (["--realtime", "--lockstep"], "--lockstep"),
+        (["--bogus"], "--bogus"),
+    ]
+
+
+def test_bad_arguments_one_line_exit_2(spawn, tmp_path, udp_port):
+    todo = cases(tmp_path)
+    # all at once: each start costs an interpreter, and they are independent
+    procs = [(spawn(FW + ["--sim", f"udpout:127.0.0.1:{udp_port}", "--gcs", f"udpout:127.0.0.1:{udp_port}"] + args,
+                    name=f"bad{i}"), args, needle) for i, (args, needle) in enumerate(todo)]
+    failures = []
+    for p, args, needle in procs:
+        rc = p.popen.wait(30)
+        out = p.output().strip()
+        lines = out.splitlines()
+        if rc != 2 or len(lines) != 1 or "Traceback" in out or needle not in out \
+                or not lines[0].startswith("auv-firmware: error:"):
+            failures.append(f"{args}: rc={rc} output={out!r}")
+    assert not failures, "\n".join(failures)
+
+
+def test_help_exits_0(spawn):
+    p = spawn(FW + ["--help"], name="help")
+    assert p.popen.wait(30) == 0
+    out = p.output()
+    for opt in ("--sim", "--gcs", "--params", "--param", "--gains", "--home", "--lockstep", "--realtime",
+                "--rate", "--perf", "--controller", "--arm", "--mode", "--cpu", "--fifo"):
+        assert opt in out
