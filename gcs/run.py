@@ -91,12 +91,15 @@ class Progress:
 
 def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False, station_keep_s: float = 60.0,
                 timeout_s: float | None = None, link_timeout_s: float = 5.0, progress: Progress | None = None,
-                check=None, home: Home | None = None) -> RunResult:
+                check=None, home: Home | None = None, position_rate_hz: float | None = 0.0) -> RunResult:
     """Upload ``mission``, arm, AUTO, MISSION_START, follow to completion plus ``station_keep_s``.
 
     ``timeout_s`` is in vehicle time from the start (default: the path length flown at an average 0.2 m/s, at
     least 120 s, plus the station keeping). ``check()`` is called between messages and may return a failure
     reason (str) to abort. ``link_timeout_s`` is wall time without any message from the vehicle.
+    ``position_rate_hz``: LOCAL_POSITION_NED is asked for at this rate (SET_MESSAGE_INTERVAL) so that the log
+    holds the position of every control tick; 0 (default) means the vehicle's loop rate (param LOOP_RATE),
+    None leaves the vehicle's default.
     """
     progress = progress or Progress(quiet=True)
     n = len(mission.items)
@@ -107,6 +110,8 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         if local and not mission.is_local:
             wire = mission.to_local(home)
         points = mission.local_points(home)
+        if position_rate_hz is not None:
+            _stream_positions(client, position_rate_hz)
         client.upload_mission(wire, home)
         progress.event(f"uploaded {n} waypoints ({'MAV_FRAME_LOCAL_NED' if local else 'global'}) about home "
                        f"{home.lat_deg:.6f},{home.lon_deg:.6f}")
@@ -201,6 +206,16 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         return res
     finally:
         progress.close()
+
+
+def _stream_positions(client: VehicleClient, rate_hz: float) -> None:
+    if rate_hz <= 0.0:
+        try:
+            rate_hz, _t = client.param_get("LOOP_RATE", timeout_s=1.5)
+        except LinkError:
+            rate_hz = 50.0
+    client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                   1e6 / rate_hz, check=False)
 
 
 def _planar(a, b) -> float:

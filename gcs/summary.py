@@ -5,23 +5,24 @@
   and HOME_POSITION), MISSION_START's acknowledgement, MISSION_ITEM_REACHED events, the parameters read
   (PARAM_VALUE) and the loop statistics (NAMED_VALUE_FLOAT), all on the vehicle's clock (time_boot_ms).
 - ``summarize(flight) -> dict``: the public keys of ``summary.json`` per run:
-  ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m, past_waypoint_m}],
+  ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m}],
   ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m}, ``max_thrust_n``,
   ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, overruns, wake_p99_us}, ``overshoot_m`` and
   ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
 
 Definitions (docs/simulation.md):
-- ``time_s`` of a waypoint: vehicle time of its MISSION_ITEM_REACHED minus the vehicle time at which
-  MISSION_START was acknowledged; ``mission_time_s`` is that of the last waypoint (station keeping excluded).
-- ``miss_distance_m``: planar distance to the waypoint at acceptance (eq. 3, must be <= the radius);
-  ``depth_error_m``: |z - z_k| at acceptance (eq. 6, must be < 1 m). The position at acceptance is interpolated
-  in vehicle time between the LOCAL_POSITION_NED samples around it.
-- ``overshoot_m`` of waypoint k: how far the vehicle kept going along its incoming leg (from waypoint k-1, or
-  the start position) after waypoint k was accepted, until waypoint k+1 was (the end of the log for the last):
-  max over that window of (p - p_accept) . d_in, >= 0. ``past_waypoint_m``: the same measured from the
-  waypoint itself (how far it went beyond it). The run's ``overshoot_m`` is the mean over the turning
-  waypoints 1..N-1.
+- ``time_s`` of a waypoint: vehicle time of the first LOCAL_POSITION_NED sample after its
+  MISSION_ITEM_REACHED, minus the same for MISSION_START's acknowledgement; ``mission_time_s`` is that of
+  the last waypoint (station keeping excluded). With positions streamed at the loop rate (``fly_mission``
+  asks for it) that sample is the control tick at which the autopilot decided, so both are exact to a tick.
+- ``miss_distance_m``: planar distance to the waypoint at that sample (eq. 3, must be <= the radius);
+  ``depth_error_m``: |z - z_k| there (eq. 6, must be < 1 m).
+- ``overshoot_m`` of a turning waypoint k < N: after the switch the LOS law (eq. 2) steers straight at
+  waypoint k+1, so the ideal path is the line from the switch point to it; the overshoot is the largest
+  planar distance from that line until waypoint k+1 is accepted: how wide the turn swings out. For the last
+  waypoint it is how far the vehicle went beyond the waypoint along its incoming leg while station keeping.
+  The run's ``overshoot_m`` is the mean over the turning waypoints 1..N-1.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ class Flight:
     home: tuple | None = None                                       # (lat, lon, alt)
     waypoints: list = field(default_factory=list)                   # [(north, east, depth, radius_m, hold_s)]
     start_s: float = math.nan
-    reached: list = field(default_factory=list)                     # [(seq, vehicle_time_s)]
+    reached: list = field(default_factory=list)                     # [(seq, vehicle_time_s)], in order
     params: dict = field(default_factory=dict)
     loop: dict = field(default_factory=dict)                        # name -> [values]
     statustexts: list = field(default_factory=list)                 # [(vehicle_time_s, severity, text)]
@@ -82,6 +83,8 @@ def load_flight(path: str | Path) -> Flight:
     fl = Flight(path=str(path))
     t_ms = None
     ts, ps, pts, pds, tts, tns = [], [], [], [], [], []
+    pending: list = []            # events waiting for the next position sample: ("start" | seq)
+    last_stamp = math.nan
     gcs_items: dict[int, object] = {}
     count = 0
     home_pos = None
@@ -100,10 +103,17 @@ def load_flight(path: str | Path) -> Flight:
         ms = vehicle_time_ms(m)
         if ms is not None:
             t_ms = ms
+            last_stamp = ms / 1000.0 if last_stamp != last_stamp else max(last_stamp, ms / 1000.0)
         now = t_ms / 1000.0 if t_ms is not None else math.nan
         if typ == "LOCAL_POSITION_NED":
             ts.append(m.time_boot_ms / 1000.0)
             ps.append((m.x, m.y, m.z))
+            for ev in pending:
+                if ev == "start":
+                    fl.start_s = ts[-1]
+                else:
+                    fl.reached.append((ev, ts[-1]))
+            pending.clear()
         elif typ == "ATTITUDE":
             pts.append(m.time_boot_ms / 1000.0)
             pds.append(math.degrees(m.pitch))
@@ -113,11 +123,11 @@ def load_flight(path: str | Path) -> Flight:
         elif typ == "HOME_POSITION":
             home_pos = (m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)
         elif typ == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_MISSION_START \
-                and m.result == mavlink.MAV_RESULT_ACCEPTED and math.isnan(fl.start_s):
-            fl.start_s = now
+                and m.result == mavlink.MAV_RESULT_ACCEPTED and math.isnan(fl.start_s) and "start" not in pending:
+            pending.append("start")
         elif typ == "MISSION_ITEM_REACHED":
-            if m.seq not in {s for s, _ in fl.reached}:
-                fl.reached.append((m.seq, now))
+            if m.seq not in {s for s, _ in fl.reached} and m.seq not in pending:
+                pending.append(m.seq)
         elif typ == "PARAM_VALUE":
             fl.params[m.param_id] = float(m.param_value)
         elif typ == "NAMED_VALUE_FLOAT":
@@ -127,7 +137,12 @@ def load_flight(path: str | Path) -> Flight:
     fl.t, fl.pos = np.asarray(ts, float), np.asarray(ps, float).reshape(-1, 3)
     fl.pitch_t, fl.pitch_deg = np.asarray(pts, float), np.asarray(pds, float)
     fl.thrust_t, fl.thrust_n = np.asarray(tts, float), np.asarray(tns, float).reshape(-1, 4)
-    fl.end_s = float(fl.t[-1]) if len(fl.t) else math.nan
+    for ev in pending:            # events after the last position sample (a log cut short)
+        if ev == "start":
+            fl.start_s = last_stamp
+        else:
+            fl.reached.append((ev, last_stamp))
+    fl.end_s = last_stamp
     fl.home = home_pos
     if home_pos is None and 0 in gcs_items:
         fl.home = (gcs_items[0].x / 1e7, gcs_items[0].y / 1e7, gcs_items[0].z)
@@ -147,8 +162,19 @@ def load_flight(path: str | Path) -> Flight:
     return fl
 
 
-def _interp_pos(fl: Flight, t_s: float) -> np.ndarray:
-    return np.array([np.interp(t_s, fl.t, fl.pos[:, k]) for k in range(3)])
+def _pos_at(fl: Flight, t_s: float) -> np.ndarray:
+    """The position sample at vehicle time ``t_s`` (the first one at or after it)."""
+    i = min(int(np.searchsorted(fl.t, t_s - 1e-9)), len(fl.t) - 1)
+    return fl.pos[i].copy()
+
+
+def _line_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Planar distance of each point to the infinite line through a and b."""
+    d = b - a
+    norm = float(np.hypot(*d))
+    if norm < 1e-9:
+        return np.hypot(*(points - a).T)
+    return np.abs((points[:, 0] - a[0]) * d[1] - (points[:, 1] - a[1]) * d[0]) / norm
 
 
 def summarize(fl: Flight) -> dict:
@@ -157,30 +183,32 @@ def summarize(fl: Flight) -> dict:
     start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
     reached = {seq: t for seq, t in fl.reached}
     order = [seq for seq, _ in fl.reached]
-    p_start = _interp_pos(fl, start) if len(fl.t) else np.zeros(3)
+    p_start = _pos_at(fl, start) if len(fl.t) else np.zeros(3)
     wps = []
     for k in range(1, n + 1):
         wn, we, wd, rad, _hold = fl.waypoints[k - 1]
         radius = rad if rad > 0.0 else fl.default_radius_m()
         entry = {"seq": k, "time_s": None, "miss_distance_m": None, "depth_error_m": None, "radius_m": radius,
-                 "overshoot_m": None, "past_waypoint_m": None}
+                 "overshoot_m": None}
         if k in reached and len(fl.t):
             tr = reached[k]
-            p = _interp_pos(fl, tr)
+            p = _pos_at(fl, tr)
             entry["time_s"] = round(tr - start, 3)
             entry["miss_distance_m"] = round(math.hypot(p[0] - wn, p[1] - we), 3)
             entry["depth_error_m"] = round(abs(p[2] - wd), 3)
-            prev = np.array(fl.waypoints[k - 2][:2]) if k >= 2 else p_start[:2]
-            leg = np.array([wn, we]) - prev
-            norm = float(np.hypot(*leg))
             t_next = reached.get(k + 1, fl.end_s)
             window = (fl.t >= tr) & (fl.t <= t_next)
-            if norm > 1e-9 and window.any():
-                d_in = leg / norm
-                along = (fl.pos[window, :2] - p[:2]) @ d_in
-                past = (fl.pos[window, :2] - np.array([wn, we])) @ d_in
-                entry["overshoot_m"] = round(max(0.0, float(along.max())), 3)
-                entry["past_waypoint_m"] = round(max(0.0, float(past.max())), 3)
+            if window.any():
+                if k < n:      # the turn: distance from the line switch point -> next waypoint
+                    nxt = np.array(fl.waypoints[k][:2])
+                    entry["overshoot_m"] = round(float(_line_distance(fl.pos[window, :2], p[:2], nxt).max()), 3)
+                else:          # the stop: beyond the last waypoint along the incoming leg
+                    prev = np.array(fl.waypoints[k - 2][:2]) if k >= 2 else p_start[:2]
+                    leg = np.array([wn, we]) - prev
+                    norm = float(np.hypot(*leg))
+                    if norm > 1e-9:
+                        past = (fl.pos[window, :2] - np.array([wn, we])) @ (leg / norm)
+                        entry["overshoot_m"] = round(max(0.0, float(past.max())), 3)
         wps.append(entry)
     last_t = reached.get(n) if n else None
     mission_time = round(last_t - start, 3) if last_t is not None else None

@@ -140,11 +140,11 @@ def test_summary_judges_the_flight_geometry(flight_tlog):
     assert w2["miss_distance_m"] == pytest.approx(3.0, abs=0.02) and w2["depth_error_m"] == pytest.approx(0.0, abs=0.02)
     assert w3["miss_distance_m"] == pytest.approx(2.0, abs=0.02) and w3["depth_error_m"] == pytest.approx(0.5, abs=0.02)
     assert w1["radius_m"] == pytest.approx(4.8)                                 # 2 L, eq. (3)
-    # overshoot: how far along the incoming leg after acceptance; past the waypoint itself
-    assert w1["overshoot_m"] == pytest.approx(2.0, abs=0.02) and w1["past_waypoint_m"] == pytest.approx(0.0, abs=0.02)
-    assert w2["overshoot_m"] == pytest.approx(3.0, abs=0.02) and w2["past_waypoint_m"] == pytest.approx(0.0, abs=0.02)
-    assert w3["overshoot_m"] == pytest.approx(1.0, abs=0.02)
-    assert s["overshoot_m"] == pytest.approx(2.5, abs=0.02)
+    # overshoot of a turn: widest swing from the line switch point -> next waypoint (hand geometry)
+    assert w1["overshoot_m"] == pytest.approx(_dist_to_line((10, 2), (8, 0), (10, 20)), abs=0.02)
+    assert w2["overshoot_m"] == pytest.approx(_dist_to_line((10, 20), (10, 17), (30, 20)), abs=0.02)
+    assert w3["overshoot_m"] == pytest.approx(0.0, abs=0.02)          # stopped 1 m short of the last waypoint
+    assert s["overshoot_m"] == pytest.approx((w1["overshoot_m"] + w2["overshoot_m"]) / 2, abs=2e-3)
     sk = s["station_keeping"]
     assert sk["duration_s"] == pytest.approx(70.0 + legs[5] + legs[6], abs=0.2)
     assert sk["max_radius_m"] == pytest.approx(2.0, abs=0.02)            # the acceptance point is the farthest
@@ -156,6 +156,11 @@ def test_summary_judges_the_flight_geometry(flight_tlog):
     assert c["reached_in_order"] and c["within_coa"] and c["within_depth_tol"] and c["pitch_limit"]
     assert c["station_keeping"]
     assert not c["thrust_limits"]                                      # -110 N is beyond the 85 N reverse limit
+
+
+def _dist_to_line(p, a, b) -> float:
+    (px, py), (ax, ay), (bx, by) = p, a, b
+    return abs((px - ax) * (by - ay) - (py - ay) * (bx - ax)) / math.hypot(bx - ax, by - ay)
 
 
 def test_conclusions_compare_runs():
