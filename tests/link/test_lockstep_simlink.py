@@ -7,7 +7,6 @@ plant failsafe (thrust zero) and the next state clears it.
 from __future__ import annotations
 
 import math
-import socket
 import time
 
 import pytest
@@ -21,9 +20,7 @@ from firmware_py.params import build_default_table
 from firmware_py.perf import Perf
 from firmware_py.process_params import declare_process_params
 from firmware_py.topics import FAILSAFE_PLANT, Health
-
-NAN21 = [math.nan] * 21
-
+from tests.fwproc import NAN21, ScriptedPlant, quaternion
 
 def make_core():
     gains = load_gains()
@@ -32,49 +29,9 @@ def make_core():
     return AutopilotCore(params, gains)
 
 
-class Plant:
-    """The plant's end: udpin socket; ODOMETRY out, HIL_ACTUATOR_CONTROLS and HEARTBEAT in."""
-
-    def __init__(self):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.port = self.sock.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, 1, 158)
-        self.rx = mavlink.MAVLink(None)
-        self.rx.robust_parsing = True
-        self.peer = None
-
-    def close(self):
-        self.sock.close()
-
-    def recv(self, timeout_s=2.0, type_="HIL_ACTUATOR_CONTROLS"):
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            self.sock.settimeout(max(1e-3, end - time.monotonic()))
-            try:
-                data, addr = self.sock.recvfrom(4096)
-            except socket.timeout:
-                return None
-            self.peer = addr
-            for m in self.rx.parse_buffer(data) or ():
-                if m.get_type() == type_:
-                    return m
-        return None
-
-    def odometry(self, t_us, x=0.0, y=0.0, z=0.0, q=(1.0, 0.0, 0.0, 0.0), uvw=(0.0, 0.0, 0.0),
-                 pqr=(0.0, 0.0, 0.0), frame=mavlink.MAV_FRAME_LOCAL_NED):
-        msg = mavlink.MAVLink_odometry_message(t_us, frame, mavlink.MAV_FRAME_BODY_FRD, x, y, z, list(q),
-                                               *uvw, *pqr, NAN21, NAN21, 0,
-                                               mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
-        self.send_raw(msg.pack(self.mav))
-
-    def send_raw(self, data):
-        self.sock.sendto(data, self.peer)
-
-
 @pytest.fixture
 def rig():
-    plant = Plant()
+    plant = ScriptedPlant()
     core = make_core()
     health = Health()
     perf = Perf(50.0)
@@ -112,11 +69,7 @@ def test_state_in_command_out_and_quaternion_to_euler(rig):
     assert core.set_mode(Mode.AUTO)
     # attitude: roll 10 deg, pitch -5 deg, yaw 120 deg (zyx), as the plant encodes it
     phi, theta, psi = math.radians(10), math.radians(-5), math.radians(120)
-    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-    q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-         cr * cp * sy - sr * sp * cy)
+    q = quaternion(phi, theta, psi)
     reply = exchange(plant, link, 1_000_000, x=1.0, y=2.0, z=3.0, q=q, uvw=(0.4, 0.1, -0.05),
                      pqr=(0.01, 0.02, -0.03))
     assert reply is not None
