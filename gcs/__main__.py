@@ -10,13 +10,14 @@
 
 Exit codes: 0 success; 1 the vehicle or the link failed (no heartbeat, refused, timeout, failed run);
 2 a bad argument or file (one line naming it; nothing is sent); 130/143 interrupted by SIGINT/SIGTERM
-(the log files are flushed and closed first).
+(the log files are flushed and closed first; for ``log``, which runs until interrupted, 0).
 """
 from __future__ import annotations
 
 import argparse
 import math
 import signal
+import struct
 import sys
 import time
 import tomllib
@@ -85,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, metavar="FILE.tlog")
     s.add_argument("--csv", metavar="FILE", help="also write the main state as CSV")
     s.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s (wall clock)")
+    s.add_argument("--flush-s", type=float, default=0.2, metavar="S",
+                   help="write the buffered log to disk every S s (default 0.2; always on exit and on signals)")
     s = sub.add_parser("plot", help="Fig. 7 from one or more .tlog files")
     s.add_argument("tlogs", nargs="+")
     s.add_argument("--out", required=True, metavar="FIG.png")
@@ -128,6 +131,7 @@ def _validate(a) -> None:
             a.param_values = read_param_file(a.args[0])
     if a.cmd == "log":
         _positive("--duration", a.duration)
+        _positive("--flush-s", a.flush_s)
     if a.cmd == "plot":
         for t in a.tlogs:
             if not Path(t).is_file():
@@ -190,7 +194,15 @@ def write_param_file(path: str, params: list[tuple[str, float, int]]) -> None:
 
 
 def _fmt(v: float) -> str:
-    return repr(float(v))
+    """The shortest text that reads back as the same float32 (PARAM_VALUE carries float32)."""
+    if float(v).is_integer() and abs(v) < 1e15:
+        return f"{int(v)}.0"
+    f32 = struct.pack("<f", v)
+    for digits in range(1, 10):
+        text = f"{v:.{digits}g}"
+        if struct.pack("<f", float(text)) == f32:
+            break
+    return text if ("." in text or "e" in text or "n" in text) else text + ".0"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -209,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if a.cmd == "log" or a.tlog:
             try:
-                rec = Recorder(a.out if a.cmd == "log" else a.tlog, getattr(a, "csv", None))
+                rec = Recorder(a.out if a.cmd == "log" else a.tlog, getattr(a, "csv", None),
+                               flush_period_s=getattr(a, "flush_s", 0.2))
             except OSError as e:
                 print(f"{PROG}: error: cannot write log: {e.strerror or e}", file=sys.stderr)
                 return 2
@@ -223,10 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+        return 0 if a.cmd == "log" else 130          # Ctrl-C is how a log is meant to end
     except Terminated as t:
         print(f"{PROG}: terminated", file=sys.stderr)
-        return 128 + t.signum
+        return 0 if a.cmd == "log" else 128 + t.signum
     finally:
         signal.signal(signal.SIGTERM, old_term)
         if rec is not None:
@@ -322,15 +335,27 @@ def _param(a, c: VehicleClient) -> int:
 
 
 def _log(a, c: VehicleClient) -> int:
+    """Record until --duration, SIGINT or SIGTERM; a signal only raises a flag, so the message being handled
+    is written whole, and what the socket still holds when it arrives is drained into the log before closing."""
+    stop = []
+    handler = lambda signum, _frame: stop.append(signum)   # noqa: E731
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     end = time.monotonic() + a.duration if a.duration is not None else math.inf
     n = 0
     print(f"logging {a.connect} to {a.out}" + (f" and {a.csv}" if a.csv else ""), file=sys.stderr)
     try:
-        while time.monotonic() < end:
+        while not stop and time.monotonic() < end:
             if c.pump(min(0.2, max(0.0, end - time.monotonic()))) is not None:
                 n += 1
+        for _ in range(100_000):
+            if c.pump(0.0) is None:
+                break
+            n += 1
     finally:
-        print(f"logged {n} messages", file=sys.stderr)
+        for s, h in old.items():
+            signal.signal(s, h)
+        print(f"logged {n} messages" + (f" (stopped by {signal.Signals(stop[0]).name})" if stop else ""),
+              file=sys.stderr)
     return 0
 
 

@@ -167,14 +167,9 @@ class VehicleClient:
             pass
 
     def send_heartbeat(self) -> None:
-        if self._can_send():
-            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         mavlink.MAV_STATE_ACTIVE)
-
-    def _can_send(self) -> bool:
-        # udpin learns the peer's address from the first datagram; before that there is nowhere to send
-        return not hasattr(self.conn, "last_address") or self.conn.last_address is not None or \
-            not getattr(self.conn, "udp_server", False)
+        # (udpin learns the peer's address from its first datagram; before that pymavlink sends nowhere)
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     mavlink.MAV_STATE_ACTIVE)
 
     def pump(self, timeout_s: float = 0.0):
         """Receive one message (waiting up to ``timeout_s``), keep the heartbeat going; the message or None."""

@@ -253,8 +253,9 @@ def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_ur
         fw += ["--controller", run.controller]
     for p in (run.params if run else []) + a.param:
         fw += ["--param", p]
-    launcher.start("sitl", sitl, out / f"sitl-{tag}.log")
-    launcher.start("firmware", fw, out / f"firmware-{tag}.log")
+    ps = launcher.start("sitl", sitl, out / f"sitl-{tag}.log")
+    pf = launcher.start("firmware", fw, out / f"firmware-{tag}.log")
+    print(f"[{tag}] started sitl pid {ps.pid}, firmware pid {pf.pid} (logs {ps.log_path}, {pf.log_path})", flush=True)
 
 
 def _wait_vehicle(client: VehicleClient, launcher: Launcher, timeout_s: float) -> None:

@@ -116,8 +116,9 @@ class StateCsv:
 class Recorder:
     """The tlog (every frame, both directions) and the CSV behind one sink."""
 
-    def __init__(self, tlog_path: str | Path | None = None, csv_path: str | Path | None = None):
-        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+    def __init__(self, tlog_path: str | Path | None = None, csv_path: str | Path | None = None,
+                 flush_period_s: float = 0.2):
+        self.tlog = TlogWriter(tlog_path, flush_period_s) if tlog_path else None
         self.csv = StateCsv(csv_path) if csv_path else None
 
     def on_message(self, msg) -> None:
