@@ -70,6 +70,7 @@ class LinkBench:
                 self._next_hb = self.wall_s + 1.0
                 self.gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self.link.update(self.t_us, self.wall_s)
+            self.drain()             # keep the ground station's socket buffer from overflowing
 
     def gcs_connected(self) -> bool:
         """udpin learns the vehicle's address from its first datagram."""
@@ -107,13 +108,34 @@ class LinkBench:
             self.step(**step_kw)
         raise AssertionError(f"no {sorted(types)} after {max_steps} steps")
 
+    def expect_text(self, cond, max_steps: int = 500):
+        """The next STATUSTEXT (chunks reassembled by id, MAVLink 2) whose text satisfies ``cond``; (severity, text)."""
+        parts: dict[int, list] = {}
+        for _ in range(100):
+            m = self.expect("STATUSTEXT", max_steps=max_steps)
+            if m.id == 0:
+                text = m.text
+            else:
+                parts.setdefault(m.id, []).append(m)
+                chunks = sorted(parts[m.id], key=lambda c: c.chunk_seq)
+                if len(m.text) == 50 and [c.chunk_seq for c in chunks] == list(range(len(chunks))):
+                    continue                      # a full chunk: more may follow
+                text = "".join(c.text for c in chunks)
+                del parts[m.id]
+            if cond(text):
+                return m.severity, text
+        raise AssertionError("no such STATUSTEXT")
+
     def collect(self, steps: int, **step_kw) -> list:
         """Forget the inbox, step ``steps`` times and return everything the ground station received meanwhile."""
         self.flush()
-        out = []
-        for _ in range(steps):
-            self.step(**step_kw)
-            out += self.drain()
+        self.step(steps, **step_kw)
+        return self.take()
+
+    def take(self) -> list:
+        """Everything received and not claimed yet, oldest first; the inbox is empty afterwards."""
+        self.drain()
+        out = list(self.inbox)
         self.inbox.clear()
         return out
 

@@ -82,7 +82,7 @@ def test_unknown_command_is_unsupported_at_once(bench):
     bench.flush()
     bench.gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 10)
     bench.step()                                          # one update answers it
-    acks = [m for m in bench.drain() if m.get_type() == "COMMAND_ACK"]
+    acks = [m for m in bench.take() if m.get_type() == "COMMAND_ACK"]
     assert len(acks) == 1 and acks[0].command == mavlink.MAV_CMD_NAV_TAKEOFF
     assert acks[0].result == mavlink.MAV_RESULT_UNSUPPORTED
     assert (acks[0].target_system, acks[0].target_component) == (255, 190)
