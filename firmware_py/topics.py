@@ -81,6 +81,7 @@ class AllocatorStatus:
     sat_neg_5: bool = False
     sat_pos_6: bool = False
     sat_neg_6: bool = False
+    surge_gain: float = 1.0   # eq. (27) factor exp(-beta |tau6|) applied to tau1 (sat_*_1 refer to tau1 after it)
 
 
 @dataclass(slots=True)

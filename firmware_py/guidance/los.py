@@ -1,0 +1,320 @@
+"""Waypoint and station-keeping guidance (the paper's "Guidance" section, eqs. 2-7).
+
+- ``los_heading``: LOS heading psi_r = atan2(y_k - y, x_k - x) (eq. 2).
+- ``speed_law``: reference speed u_d = k_u asin(d / (|d| + k_s)) 2/pi (eq. 4).
+- ``diving_los``: pitch reference theta_r = -atan2(z_k - z, d_k), clamped (eq. 5, NED sign, planar distance).
+- ``accepted``: circle of acceptance (eq. 3) and depth tolerance (eq. 6).
+- ``wrap_pi``: the yaw-error wrap of eq. (14).
+- ``Guidance``: sequencing over a mission held in preallocated storage, the reached-waypoint event,
+  hold times, and station keeping with hysteresis at the final waypoint (eq. 7) or about a fixed point.
+
+Choices where the paper is ambiguous or wrong are in ``docs/guidance.md``. ``Guidance.update`` allocates
+nothing: scalars are plain floats, the mission lives in preallocated lists, no tuples are built.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from firmware_py.topics import GuidanceSetpoint, VehicleState
+
+__all__ = ["los_heading", "speed_law", "diving_los", "accepted", "wrap_pi", "Guidance", "MAX_WAYPOINTS"]
+
+MAX_WAYPOINTS = 256
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_TWO_OVER_PI = 2.0 / math.pi
+
+
+def los_heading(x: float, y: float, x_k: float, y_k: float) -> float:
+    """LOS heading to waypoint k, rad in [-pi, pi] (eq. 2, four-quadrant atan2)."""
+    return math.atan2(y_k - y, x_k - x)
+
+
+def speed_law(d_m: float, k_u: float, k_s: float) -> float:
+    """Reference surge speed u_d = k_u asin(d / (|d| + k_s)) 2/pi, m/s (eq. 4).
+
+    Zero at d = 0, k_u / 3 at d = k_s, tending to k_u as d grows; odd in d (so a negative d, as eq. 7 gives
+    inside the neighbourhood, would ask for reverse: callers pass d >= 0).
+    """
+    return k_u * math.asin(d_m / (abs(d_m) + k_s)) * _TWO_OVER_PI
+
+
+def diving_los(z: float, z_k: float, d_m: float, theta_max_rad: float) -> float:
+    """Pitch reference theta_r, rad, positive nose-up, clamped to +-theta_max (eq. 5 in NED).
+
+    A deeper waypoint (z_k > z) needs nose-down (theta_r < 0), hence the minus sign the printed eq. (5)
+    lacks; the planar distance d_k replaces (x_k - x) so that east-west legs work. At d_k = 0 it is
+    +-theta_max (or 0 at the right depth); the depth loop's common mode then does the vertical work.
+    """
+    t = -math.atan2(z_k - z, d_m)
+    if t > theta_max_rad:
+        return theta_max_rad
+    if t < -theta_max_rad:
+        return -theta_max_rad
+    return t
+
+
+def accepted(d_m: float, dz_m: float, radius_m: float, depth_tol_m: float) -> bool:
+    """Waypoint accepted: inside the circle of acceptance (eq. 3) and within the depth tolerance (eq. 6)."""
+    return d_m <= radius_m and abs(dz_m) < depth_tol_m
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to [-pi, pi] (eq. 14, with its first condition read as a > pi)."""
+    if a > _PI:
+        a -= _TWO_PI
+        if a > _PI:
+            a = math.fmod(a + _PI, _TWO_PI) - _PI
+    elif a < -_PI:
+        a += _TWO_PI
+        if a < -_PI:
+            a = math.fmod(a - _PI, _TWO_PI) + _PI
+    return a
+
+
+# Guidance modes (set by the core from its flight mode).
+G_IDLE = 0       # nothing to do: zero speed, hold heading and depth where they are
+G_MISSION = 1    # follow the mission (AUTO), station keeping at the last waypoint
+G_HOLD = 2       # station keeping about a fixed point (POSHOLD / GUIDED)
+G_DEPTH = 3      # hold heading and a fixed depth, no surge (ALT_HOLD, SURFACE)
+G_ATTITUDE = 4   # hold heading and pitch 0, no surge, no depth loop (STABILIZE)
+
+
+class Guidance:
+    """Mission sequencing and setpoint generation.
+
+    Usage::
+
+        g = Guidance()
+        g.set_mission([(x, y, z, radius_m, hold_s), ...])   # slow path; restarts at index 0
+        g.start_mission(state)                               # leg 0 starts where the vehicle is
+        g.update(state, setpoint, dt_s)                      # every step; writes setpoint in place
+
+    Parameters (plain attributes, written by the core from the parameter table): ``k_u``, ``k_s``,
+    ``radius_default`` (m), ``depth_tol`` (m), ``theta_max`` (rad), ``sk_radius`` (m, 0: the
+    waypoint's circle), ``sk_hyst`` (m), ``sk_brake`` (bool).
+
+    The acceptance event: ``reached_count`` grows by one and ``last_reached_seq`` is set the step a waypoint
+    is accepted (eq. 6); ``complete`` turns True when the last one is.
+    """
+
+    def __init__(self) -> None:
+        n = MAX_WAYPOINTS
+        self._wx = [0.0] * n
+        self._wy = [0.0] * n
+        self._wz = [0.0] * n
+        self._wr = [0.0] * n     # acceptance radius, 0: default
+        self._wh = [0.0] * n     # hold time, s
+        self.n = 0
+        # parameters
+        self.k_u = 0.8
+        self.k_s = 1.0
+        self.radius_default = 4.8
+        self.depth_tol = 1.0
+        self.theta_max = math.radians(20.0)
+        self.sk_radius = 0.0
+        self.sk_hyst = 1.0
+        self.sk_brake = True
+        # state
+        self.mode = G_IDLE
+        self.seq = 0
+        self.complete = False
+        self.reached_count = 0
+        self.last_reached_seq = -1
+        self.holding = False         # station keeping at waypoint seq (hold time or final)
+        self.hold_left_s = 0.0
+        self.inside = False          # inside the station-keeping neighbourhood
+        self.psi_hold = 0.0          # heading held inside the neighbourhood / in hold modes
+        self.leg_x0 = 0.0            # start of the active leg (for the cross-track error)
+        self.leg_y0 = 0.0
+        self.tx = 0.0                # G_HOLD / G_DEPTH target
+        self.ty = 0.0
+        self.tz = 0.0
+        self.hold_radius = 0.0       # G_HOLD neighbourhood (0: sk_radius or radius_default)
+
+    # ----- slow path -----
+    def set_mission(self, items: Sequence[Sequence[float]]) -> None:
+        """Copy ``(x, y, z, radius_m, hold_s)`` items into storage; sequencing restarts at index 0."""
+        if len(items) > MAX_WAYPOINTS:
+            raise ValueError(f"mission has {len(items)} items, at most {MAX_WAYPOINTS} fit")
+        for i, it in enumerate(items):
+            x, y, z, r, h = (float(v) for v in it)
+            if not all(math.isfinite(v) for v in (x, y, z, r, h)) or r < 0.0 or h < 0.0:
+                raise ValueError(f"mission item {i}: non-finite value or negative radius/hold")
+            self._wx[i], self._wy[i], self._wz[i], self._wr[i], self._wh[i] = x, y, z, r, h
+        self.n = len(items)
+        self.set_current(0)
+
+    def item(self, i: int) -> tuple[float, float, float, float, float]:
+        return self._wx[i], self._wy[i], self._wz[i], self._wr[i], self._wh[i]
+
+    def set_current(self, seq: int) -> bool:
+        """Make ``seq`` the active waypoint (the leg starts where the vehicle last was)."""
+        if not (0 <= seq < max(self.n, 1)):
+            return False
+        self.seq = seq
+        self.complete = False
+        self.holding = False
+        self.hold_left_s = 0.0
+        self.inside = False
+        return True
+
+    def start_mission(self, st: VehicleState) -> None:
+        """Enter G_MISSION; the active leg starts at the vehicle's position."""
+        self.mode = G_MISSION
+        self.leg_x0 = st.x
+        self.leg_y0 = st.y
+
+    def start_hold(self, st: VehicleState, x: float, y: float, z: float, radius_m: float = 0.0) -> None:
+        """Enter G_HOLD: station keeping about (x, y, z), heading held at the current one."""
+        self.mode = G_HOLD
+        self.tx, self.ty, self.tz = float(x), float(y), float(z)
+        self.hold_radius = float(radius_m)
+        self.leg_x0 = st.x
+        self.leg_y0 = st.y
+        d = math.hypot(x - st.x, y - st.y)
+        self.inside = d <= self._hold_r()
+        self.psi_hold = st.psi
+
+    def start_depth(self, st: VehicleState, z: float) -> None:
+        """Enter G_DEPTH: hold the current heading and depth z, no surge."""
+        self.mode = G_DEPTH
+        self.tz = float(z)
+        self.psi_hold = st.psi
+
+    def start_attitude(self, st: VehicleState) -> None:
+        self.mode = G_ATTITUDE
+        self.psi_hold = st.psi
+
+    def idle(self) -> None:
+        self.mode = G_IDLE
+
+    def radius(self, i: int) -> float:
+        r = self._wr[i]
+        return r if r > 0.0 else self.radius_default
+
+    def _hold_r(self) -> float:
+        if self.hold_radius > 0.0:
+            return self.hold_radius
+        return self.sk_radius if self.sk_radius > 0.0 else self.radius_default
+
+    # ----- hot path -----
+    def update(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
+        """Write the setpoint for this step (allocation-free)."""
+        mode = self.mode
+        if mode == G_MISSION and self.n > 0:
+            self._mission(st, sp, dt_s)
+        elif mode == G_HOLD:
+            self._keep(st, sp, self.tx, self.ty, self.tz, self._hold_r())
+            sp.seq = -1
+            sp.station_keeping = True
+            sp.complete = False
+        else:
+            if mode == G_DEPTH:
+                sp.z_r = self.tz
+            else:
+                sp.z_r = st.z
+            sp.psi_r = self.psi_hold
+            sp.theta_r = 0.0
+            sp.u_d = 0.0
+            sp.speed_active = mode == G_DEPTH or mode == G_ATTITUDE
+            sp.station_keeping = False
+            sp.seq = -1
+            sp.dist_m = 0.0
+            sp.xtrack_m = 0.0
+            sp.complete = False
+
+    def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
+        i = self.seq
+        x = st.x
+        y = st.y
+        z = st.z
+        dx = self._wx[i] - x
+        dy = self._wy[i] - y
+        d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
+        if not self.holding and not self.complete:
+            if d <= self.radius(i) and abs(self._wz[i] - z) < self.depth_tol:   # eq. (6)
+                self.reached_count += 1
+                self.last_reached_seq = i
+                last = i == self.n - 1
+                if last or self._wh[i] > 0.0:
+                    self.holding = True
+                    self.complete = last
+                    self.hold_left_s = self._wh[i]
+                    self.inside = d <= self._sk_r(i)
+                    self.psi_hold = st.psi
+                else:
+                    self._advance(i)
+                    i = self.seq
+                    dx = self._wx[i] - x
+                    dy = self._wy[i] - y
+                    d = math.sqrt(dx * dx + dy * dy)
+        if self.holding:
+            self._keep(st, sp, self._wx[i], self._wy[i], self._wz[i], self._sk_r(i))
+            sp.station_keeping = self.complete
+            if not self.complete:
+                self.hold_left_s -= dt_s
+                if self.hold_left_s <= 0.0:
+                    self.holding = False
+                    self._advance(i)
+        else:
+            sp.psi_r = math.atan2(dy, dx)                      # eq. (2)
+            sp.u_d = self.k_u * math.asin(d / (d + self.k_s)) * _TWO_OVER_PI    # eq. (4)
+            sp.theta_r = diving_los(z, self._wz[i], d, self.theta_max)         # eq. (5), NED
+            sp.z_r = self._wz[i]
+            sp.speed_active = True
+            sp.station_keeping = False
+            sp.dist_m = d
+            sp.xtrack_m = self._xtrack(x, y, i)
+        sp.seq = self.seq
+        sp.complete = self.complete
+
+    def _advance(self, i: int) -> None:
+        self.leg_x0 = self._wx[i]
+        self.leg_y0 = self._wy[i]
+        if i + 1 < self.n:
+            self.seq = i + 1
+        self.inside = False
+
+    def _sk_r(self, i: int) -> float:
+        return self.sk_radius if self.sk_radius > 0.0 else self.radius(i)
+
+    def _keep(self, st: VehicleState, sp: GuidanceSetpoint, tx: float, ty: float, tz: float, r: float) -> None:
+        """Station keeping about (tx, ty) at depth tz (eq. 7 with hysteresis; docs/guidance.md)."""
+        dx = tx - st.x
+        dy = ty - st.y
+        d = math.sqrt(dx * dx + dy * dy)
+        if self.inside:
+            if d > r + self.sk_hyst:
+                self.inside = False
+        elif d <= r:
+            self.inside = True
+            self.psi_hold = st.psi
+        sp.z_r = tz
+        sp.dist_m = d
+        sp.xtrack_m = 0.0
+        if self.inside:
+            # only heading (and depth) act: zero reference speed, heading held, level pitch
+            sp.psi_r = self.psi_hold
+            sp.u_d = 0.0
+            sp.theta_r = 0.0
+            sp.speed_active = self.sk_brake
+        else:
+            # eq. (7) shifted by the hysteresis: the speed reference is still positive at the boundary
+            dkf = d - r + self.sk_hyst
+            if dkf < 0.0:
+                dkf = 0.0
+            sp.psi_r = math.atan2(dy, dx)
+            sp.u_d = self.k_u * math.asin(dkf / (dkf + self.k_s)) * _TWO_OVER_PI
+            sp.theta_r = diving_los(st.z, tz, d, self.theta_max)
+            sp.speed_active = True
+
+    def _xtrack(self, x: float, y: float, i: int) -> float:
+        """Signed cross-track error to the active leg, m (positive: vehicle right of the leg)."""
+        lx = self._wx[i] - self.leg_x0
+        ly = self._wy[i] - self.leg_y0
+        n = math.sqrt(lx * lx + ly * ly)
+        if n < 1e-9:
+            return 0.0
+        return ((y - self.leg_y0) * lx - (x - self.leg_x0) * ly) / n

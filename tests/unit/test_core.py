@@ -1,0 +1,222 @@
+"""AutopilotCore: arming, modes, the NaN guard, mission handling, parameters and bumpless switching."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from firmware_py.core import AutopilotCore, Mode, Waypoint
+from firmware_py.gains import load_gains
+from firmware_py.params import ParamError, build_default_table
+
+TABLE1 = [Waypoint(10, 20, 10), Waypoint(40, 20, 20), Waypoint(50, 50, 10), Waypoint(80, 60, 0)]
+
+
+def make_core(**params) -> AutopilotCore:
+    g = load_gains()
+    t = build_default_table(g)
+    for k, v in params.items():
+        t.set(k, v)
+    core = AutopilotCore(t, g)
+    core.state.valid = True
+    return core
+
+
+def test_disarmed_and_manual_give_exact_zero():
+    core = make_core()
+    core.set_mission(TABLE1)
+    assert core.set_mode(Mode.AUTO)
+    core.step(0.02)
+    assert np.all(core.out.thrust_n == 0.0) and np.all(core.out.command == 0.0)
+    core.arm(True)
+    core.step(0.02)
+    assert np.any(core.out.thrust_n != 0.0)
+    core.arm(False)
+    assert np.all(core.out.thrust_n == 0.0) and np.all(core.out.command == 0.0)
+    assert core.pid.speed.i == 0.0 and core.pid.pitch.i == 0.0
+    core.arm(True)
+    core.set_mode(Mode.MANUAL)
+    core.step(0.02)
+    assert np.all(core.out.thrust_n == 0.0)
+
+
+def test_nan_guard_zero_thrust_and_fault_flag_then_recovers():
+    core = make_core()
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    core.step(0.02)
+    for field in ("x", "z", "theta", "psi", "u", "w", "q", "r"):
+        setattr(core.state, field, math.nan)
+        core.step(0.02)
+        assert core.fault and np.all(core.out.thrust_n == 0.0) and np.all(core.out.command == 0.0)
+        setattr(core.state, field, 0.0)
+    n = core.fault_count
+    core.step(math.inf)
+    assert core.fault and core.fault_count == n + 1
+    core.step(0.02)
+    assert not core.fault and np.any(core.out.thrust_n != 0.0)
+
+
+def test_extreme_finite_state_gives_bounded_thrust():
+    core = make_core(PID_SPD_KP=1e5)
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    core.state.u, core.state.z = 1e308, -1e308        # finite (their sum too), control terms overflow
+    core.step(0.02)
+    assert np.all(np.isfinite(core.out.thrust_n)) and np.all(np.abs(core.out.command) <= 1.0)
+
+
+def test_nonfinite_control_result_is_caught_before_the_thrusters():
+    core = make_core(CTL_TYPE=1)
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    # a finite state for which the LQR's w and q terms overflow with opposite signs (inf - inf = nan)
+    core.state.u, core.state.w, core.state.q = -1e308, 1e308, 1e308
+    core.step(0.02)
+    assert core.fault and np.all(core.out.thrust_n == 0.0) and np.all(core.out.command == 0.0)
+
+
+def test_invalid_state_gives_zero():
+    core = make_core()
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    core.state.valid = False
+    core.step(0.02)
+    assert np.all(core.out.thrust_n == 0.0) and not core.fault
+
+
+def test_modes_and_refusals():
+    core = make_core()
+    assert core.mode == Mode.MANUAL
+    assert not core.set_mode(Mode.AUTO)             # no mission
+    assert not core.set_mode(77)
+    core.state.x, core.state.y, core.state.z, core.state.psi = 5.0, -3.0, 7.0, 0.4
+    for m in (Mode.POSHOLD, Mode.ALT_HOLD, Mode.SURFACE, Mode.STABILIZE, Mode.GUIDED, Mode.MANUAL):
+        assert core.set_mode(m) and core.mode == m
+    assert Mode.from_name("poshold") == 16 and Mode.name(9) == "SURFACE"
+    with pytest.raises(ValueError):
+        Mode.from_name("acro")
+
+
+def _setpoint_after(core, mode):
+    core.arm(True)
+    assert core.set_mode(mode)
+    core.step(0.02)
+    return core.setpoint
+
+
+def test_hold_modes_set_the_documented_references():
+    core = make_core()
+    core.state.x, core.state.y, core.state.z, core.state.psi = 5.0, -3.0, 7.0, 0.4
+    sp = _setpoint_after(core, Mode.POSHOLD)
+    assert (sp.z_r, sp.psi_r, sp.u_d, sp.station_keeping) == (7.0, 0.4, 0.0, True)
+    core.state.x = 30.0                             # pushed away: speed brings it back to (5, -3)
+    core.step(0.02)
+    assert core.setpoint.u_d > 0 and core.setpoint.psi_r == pytest.approx(math.pi)
+    sp = _setpoint_after(core, Mode.SURFACE)
+    assert (sp.z_r, sp.psi_r, sp.u_d) == (0.0, 0.4, 0.0) and core.wrench.tau3 < 0      # rise
+    sp = _setpoint_after(core, Mode.ALT_HOLD)
+    assert (sp.z_r, sp.u_d) == (7.0, 0.0)
+    core.set_guided_target(1.0, 2.0, 3.0)
+    sp = _setpoint_after(core, Mode.GUIDED)
+    assert sp.z_r == 3.0 and core.guidance.tx == 1.0
+
+
+def test_mission_numbering_event_and_set_current():
+    core = make_core()
+    core.set_mission(TABLE1)
+    assert core.current_seq == 0 and core.mission_count == 4 and core.mission() == TABLE1
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    st = core.state
+    st.x, st.y, st.z = 9.0, 18.0, 9.5                # inside waypoint 0's circle and depth
+    core.step(0.02)
+    assert (core.reached_count, core.last_reached_seq, core.current_seq) == (1, 0, 1)
+    assert core.set_current(3) and core.current_seq == 3
+    assert not core.set_current(4) and not core.set_current(-1)
+    st.x, st.y, st.z = 79.0, 59.0, 0.2
+    core.step(0.02)
+    assert core.mission_complete and core.last_reached_seq == 3 and core.setpoint.station_keeping
+    core.set_mission(TABLE1[:2])                     # a new mission restarts at index 0
+    assert core.current_seq == 0 and not core.mission_complete
+    with pytest.raises(ValueError):
+        core.set_mission([(1, 2, 3)])
+    core.set_mission([])
+    assert core.mode == Mode.POSHOLD and core.current_seq == -1
+
+
+def test_radius_default_is_twice_the_vehicle_length_and_per_item_radius_wins():
+    core = make_core(VEH_LENGTH=2.0)
+    assert core.guidance.radius_default == 4.0
+    core.params.set("WP_RADIUS", 3.0)
+    assert core.guidance.radius_default == 3.0
+    core.set_mission([Waypoint(10, 0, 0, radius_m=1.0), Waypoint(20, 0, 0)])
+    assert core.guidance.radius(0) == 1.0 and core.guidance.radius(1) == 3.0
+
+
+def test_parameter_changes_reach_the_blocks():
+    core = make_core()
+    core.params.set("ALLOC_BETA", 0.04)
+    core.params.set("PID_HDG_KP", 12.5)
+    core.params.set("THR_FWD_MAX", 100.0)
+    assert core.alloc.beta == 0.04 and core.pid.heading.kp == 12.5 and core.alloc.fwd == 100.0
+    assert core.pid.speed.out_max == 200.0
+    with pytest.raises(ParamError):
+        core.params.set("WP_PITCH_MAX", 90.0)
+    assert core.guidance.theta_max == pytest.approx(math.radians(20.0))
+
+
+def test_controller_switch_by_param_and_call_is_bumpless():
+    core = make_core()
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    st = core.state
+    st.u, st.theta, st.z, st.q = 0.5, -0.2, 3.0, 0.01
+    for _ in range(50):
+        core.step(0.02)
+    before = (core.wrench.tau1, core.wrench.tau5)
+    core.set_controller("lqr")
+    assert core.controller == "lqr" and core.params.get("CTL_TYPE") == 1.0
+    core.step(0.02)
+    assert core.wrench.tau1 == pytest.approx(before[0], abs=1.0)
+    assert core.wrench.tau5 == pytest.approx(before[1], abs=1.0)
+    before = (core.wrench.tau1, core.wrench.tau5)
+    core.params.set("CTL_TYPE", 0)
+    assert core.controller == "pid"
+    core.step(0.02)
+    assert core.wrench.tau1 == pytest.approx(before[0], abs=1.0)
+    assert core.wrench.tau5 == pytest.approx(before[1], abs=1.0)
+    with pytest.raises(ValueError):
+        core.set_controller("mpc")
+
+
+def test_reset_and_backwards_time_clear_integrators():
+    core = make_core()
+    core.set_mission(TABLE1)
+    core.arm(True)
+    core.set_mode(Mode.AUTO)
+    for _ in range(20):
+        core.step(0.02)
+    assert core.pid.speed.i != 0.0
+    core.step(-0.02)
+    assert core.pid.speed.i == 0.0 and np.all(core.out.thrust_n == 0.0)
+    for _ in range(20):
+        core.step(0.02)
+    core.reset()
+    assert core.pid.speed.i == 0.0 and core.lqr.iu == 0.0
+
+
+def test_set_gains_updates_lqr_and_pid_params():
+    core = make_core()
+    g = load_gains()
+    g.lqr_lon = g.lqr_lon * 0.5
+    g.pid["depth"].kp = 33.0
+    core.set_gains(g)
+    assert np.allclose(core.lqr.k_lon, g.lqr_lon) and core.params.get("PID_DEP_KP") == 33.0
+    assert core.pid.depth.kp == 33.0
