@@ -43,6 +43,8 @@ class Assumptions:
     """What the paper does not fix: chosen for a plausible ~2.4 m double-hull vehicle (docs/model.md)."""
     length_m: float = 2.4            # overall length (two hulls side by side)
     hull_height_m: float = 0.45      # vertical extent of the displacing hulls (~0.34 m hulls + top fairing)
+    hull_y_m: float = 0.30           # hull axes at y = +-0.30 m
+    station_x_m: float = 0.65        # +-L_hull/sqrt(12) for 2.25 m hulls: the waterplane's second moment
     arm_horizontal_m: float = 0.30   # hull axes at y = +-0.30 m; the horizontal thrusters sit on them
     arm_vertical_m: float = 0.80     # vertical thrusters 0.8 m fore and aft of the CG
     m: float = 420.0                 # kg
@@ -61,7 +63,7 @@ class Assumptions:
     Y_v: float = -40.0
     Z_w: float = -60.0
     K_p: float = -40.0
-    M_q: float = -30.0
+    M_q: float = -60.0
     N_r: float = -20.0
     # quadratic (cross-flow) drag, 0.5 rho Cd A with Cd ~ 1 on the projected areas; no effect at nu0
     Y_vv: float = -400.0
@@ -180,7 +182,7 @@ def to_parameters(surge: dict, heading: dict, depth: dict, u0: float, asm: Assum
     """Physical parameters (vehicle-file entries) from the reduced blocks and the assumptions."""
     p: dict[str, float] = {}
     a = asdict(asm)
-    for name in ("length_m", "hull_height_m", "arm_horizontal_m", "arm_vertical_m", "m", "Ix", "Iy", "Iz",
+    for name in ("length_m", "hull_height_m", "hull_y_m", "station_x_m", "arm_horizontal_m", "arm_vertical_m", "m", "Ix", "Iy", "Iz",
                  "K_pdot", "rho", "g", "x_b", "y_b", "X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r", "Y_vv", "Z_ww",
                  "K_pp", "M_qq", "N_rr", "thrust_max_n", "thrust_min_n", "time_constant_s"):
         p[name] = float(a[name])

@@ -107,7 +107,10 @@ class Rk4:
         h = self.dt_s
         h2 = 0.5 * h
         h6 = h / 6.0
-        u, v, w, p, q, r, xn, ye, z, ph, th, ps = self.x.tolist()
+        x = self.x
+        it = x.item                     # item() and item assignment allocate no array (tolist, x[:] = do)
+        u, v, w, p, q, r = it(0), it(1), it(2), it(3), it(4), it(5)
+        xn, ye, z, ph, th, ps = it(6), it(7), it(8), it(9), it(10), it(11)
         du1, dv1, dw1, dp1, dq1, dr1, dx1, dy1, dz1, df1, dt1, ds1 = f(
             u, v, w, p, q, r, z, ph, th, ps, X, 0.0, Z, 0.0, Mm, N)
         du2, dv2, dw2, dp2, dq2, dr2, dx2, dy2, dz2, df2, dt2, ds2 = f(
@@ -119,18 +122,18 @@ class Rk4:
         du4, dv4, dw4, dp4, dq4, dr4, dx4, dy4, dz4, df4, dt4, ds4 = f(
             u + h * du3, v + h * dv3, w + h * dw3, p + h * dp3, q + h * dq3, r + h * dr3,
             z + h * dz3, ph + h * df3, th + h * dt3, ps + h * ds3, X, 0.0, Z, 0.0, Mm, N)
-        self.x[:] = (u + h6 * (du1 + 2.0 * (du2 + du3) + du4),
-                     v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4),
-                     w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4),
-                     p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
-                     q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
-                     r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
-                     xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4),
-                     ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4),
-                     z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4),
-                     ph + h6 * (df1 + 2.0 * (df2 + df3) + df4),
-                     th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4),
-                     _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4)))
+        x[0] = u + h6 * (du1 + 2.0 * (du2 + du3) + du4)
+        x[1] = v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4)
+        x[2] = w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+        x[3] = p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4)
+        x[4] = q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4)
+        x[5] = r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4)
+        x[6] = xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+        x[7] = ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+        x[8] = z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
+        x[9] = ph + h6 * (df1 + 2.0 * (df2 + df3) + df4)
+        x[10] = th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4)
+        x[11] = _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4))
 
     def _step_lag(self, c0: float, c1: float, c2: float, c3: float) -> None:
         """One RK4 step of the 12 body states and the 4 thrust states T_dot = (T_cmd - T) / time_constant_s."""
@@ -142,51 +145,49 @@ class Rk4:
         k = 1.0 / auv.time_constant_s
         a, b = auv.arm_vertical_m, auv.arm_horizontal_m
         tn = self.thrust_n
-        ts = tn.tolist()
-        cmd = (c0, c1, c2, c3)
-        # the lag is linear with constant input: its RK4 stages in closed form
-        k1 = [(cmd[i] - ts[i]) * k for i in range(4)]
-        s2 = [ts[i] + h2 * k1[i] for i in range(4)]
-        k2 = [(cmd[i] - s2[i]) * k for i in range(4)]
-        s3 = [ts[i] + h2 * k2[i] for i in range(4)]
-        k3 = [(cmd[i] - s3[i]) * k for i in range(4)]
-        s4 = [ts[i] + h * k3[i] for i in range(4)]
-        k4 = [(cmd[i] - s4[i]) * k for i in range(4)]
-        stages = []
-        for t in (ts, s2, s3, s4):
-            stages.append((t[0] + t[1], t[2] + t[3], a * (t[3] - t[2]), b * (t[0] - t[1])))
-        u, v, w, p, q, r, xn, ye, z, ph, th, ps = self.x.tolist()
-        X, Z, Mm, N = stages[0]
+        # the lag is linear with a constant command: its four RK4 stages, thruster by thruster
+        t0, t1, t2, t3 = tn.item(0), tn.item(1), tn.item(2), tn.item(3)
+        e0, e1, e2, e3 = (c0 - t0) * k, (c1 - t1) * k, (c2 - t2) * k, (c3 - t3) * k          # k1
+        a0, a1, a2, a3 = t0 + h2 * e0, t1 + h2 * e1, t2 + h2 * e2, t3 + h2 * e3              # stage 2
+        f0, f1, f2, f3 = (c0 - a0) * k, (c1 - a1) * k, (c2 - a2) * k, (c3 - a3) * k          # k2
+        b0, b1, b2, b3 = t0 + h2 * f0, t1 + h2 * f1, t2 + h2 * f2, t3 + h2 * f3              # stage 3
+        g0, g1, g2, g3 = (c0 - b0) * k, (c1 - b1) * k, (c2 - b2) * k, (c3 - b3) * k          # k3
+        d0, d1, d2, d3 = t0 + h * g0, t1 + h * g1, t2 + h * g2, t3 + h * g3                  # stage 4
+        tn[0] = t0 + h6 * (e0 + 2.0 * (f0 + g0) + (c0 - d0) * k)
+        tn[1] = t1 + h6 * (e1 + 2.0 * (f1 + g1) + (c1 - d1) * k)
+        tn[2] = t2 + h6 * (e2 + 2.0 * (f2 + g2) + (c2 - d2) * k)
+        tn[3] = t3 + h6 * (e3 + 2.0 * (f3 + g3) + (c3 - d3) * k)
+        x = self.x
+        it = x.item                     # item() and item assignment allocate no array (tolist, x[:] = do)
+        u, v, w, p, q, r = it(0), it(1), it(2), it(3), it(4), it(5)
+        xn, ye, z, ph, th, ps = it(6), it(7), it(8), it(9), it(10), it(11)
+        X, Z, Mm, N = t0 + t1, t2 + t3, a * (t3 - t2), b * (t0 - t1)
         du1, dv1, dw1, dp1, dq1, dr1, dx1, dy1, dz1, df1, dt1, ds1 = f(
             u, v, w, p, q, r, z, ph, th, ps, X, 0.0, Z, 0.0, Mm, N)
-        X, Z, Mm, N = stages[1]
+        X, Z, Mm, N = a0 + a1, a2 + a3, a * (a3 - a2), b * (a0 - a1)
         du2, dv2, dw2, dp2, dq2, dr2, dx2, dy2, dz2, df2, dt2, ds2 = f(
             u + h2 * du1, v + h2 * dv1, w + h2 * dw1, p + h2 * dp1, q + h2 * dq1, r + h2 * dr1,
             z + h2 * dz1, ph + h2 * df1, th + h2 * dt1, ps + h2 * ds1, X, 0.0, Z, 0.0, Mm, N)
-        X, Z, Mm, N = stages[2]
+        X, Z, Mm, N = b0 + b1, b2 + b3, a * (b3 - b2), b * (b0 - b1)
         du3, dv3, dw3, dp3, dq3, dr3, dx3, dy3, dz3, df3, dt3, ds3 = f(
             u + h2 * du2, v + h2 * dv2, w + h2 * dw2, p + h2 * dp2, q + h2 * dq2, r + h2 * dr2,
             z + h2 * dz2, ph + h2 * df2, th + h2 * dt2, ps + h2 * ds2, X, 0.0, Z, 0.0, Mm, N)
-        X, Z, Mm, N = stages[3]
+        X, Z, Mm, N = d0 + d1, d2 + d3, a * (d3 - d2), b * (d0 - d1)
         du4, dv4, dw4, dp4, dq4, dr4, dx4, dy4, dz4, df4, dt4, ds4 = f(
             u + h * du3, v + h * dv3, w + h * dw3, p + h * dp3, q + h * dq3, r + h * dr3,
             z + h * dz3, ph + h * df3, th + h * dt3, ps + h * ds3, X, 0.0, Z, 0.0, Mm, N)
-        self.x[:] = (u + h6 * (du1 + 2.0 * (du2 + du3) + du4),
-                     v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4),
-                     w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4),
-                     p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
-                     q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
-                     r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
-                     xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4),
-                     ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4),
-                     z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4),
-                     ph + h6 * (df1 + 2.0 * (df2 + df3) + df4),
-                     th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4),
-                     _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4)))
-        tn[:] = (ts[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-                 ts[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-                 ts[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
-                 ts[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]))
+        x[0] = u + h6 * (du1 + 2.0 * (du2 + du3) + du4)
+        x[1] = v + h6 * (dv1 + 2.0 * (dv2 + dv3) + dv4)
+        x[2] = w + h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+        x[3] = p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4)
+        x[4] = q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4)
+        x[5] = r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4)
+        x[6] = xn + h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+        x[7] = ye + h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+        x[8] = z + h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
+        x[9] = ph + h6 * (df1 + 2.0 * (df2 + df3) + df4)
+        x[10] = th + h6 * (dt1 + 2.0 * (dt2 + dt3) + dt4)
+        x[11] = _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4))
 
 
 _PI = math.pi

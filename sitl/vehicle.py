@@ -65,8 +65,8 @@ class DoubleHullAuv:
     - C(nu) nu is Fossen's skew form built from M (eqs. 3.57ff and 6.43, Kirchhoff's equations):
       force = omega x p1, moment = v x p1 + omega x p2 with [p1; p2] = M nu.
     - D(nu) nu: linear at rest + speed-dependent (lift and cross-flow, proportional to u) + quadratic.
-    - g(eta): Fossen eq. (4.6) with r_g = 0; the buoyancy is scaled by the submerged fraction of the hull
-      height (free surface; docs/model.md).
+    - g(eta): Fossen eq. (4.6) with r_g = 0; near the surface the buoyancy is carried by four stations (two per
+      hull), each scaled by the submerged fraction of the hull height there (free surface; docs/model.md).
     - Thrusters: tau1 = X = T0 + T1, tau6 = N = b (T0 - T1), tau3 = Z = T2 + T3, tau5 = M = a (T3 - T2).
 
     Parameters
@@ -210,9 +210,10 @@ class DoubleHullAuv:
         return out
 
     def buoyancy_at(self, z_m: float) -> float:
-        """Buoyancy at depth z (N): B times the smoothed submerged fraction of the hull height."""
+        """Buoyancy of the level vehicle with its CG at depth z (N): B times the submerged fraction of the hull
+        height, smoothed (C2), the hull height centred on the CB."""
         h = self.hull_height_m
-        return self.buoyancy_n * smootherstep((z_m + 0.5 * h) / h)
+        return self.buoyancy_n * smootherstep((z_m + self.r_b_m[2] + 0.5 * h) / h)
 
     def rest_state(self, north_m: float = 0.0, east_m: float = 0.0, psi_rad: float = 0.0) -> np.ndarray:
         """At rest at the surface, level, at its floating equilibrium depth (no transient at t = 0)."""
@@ -234,12 +235,12 @@ class DoubleHullAuv:
         """Depth z where buoyancy equals weight (bisection on the smooth submerged fraction).
 
         A vehicle that is not positively buoyant has no floating equilibrium: it rests just submerged
-        (z = hull_height/2) and sinks from there.
+        (hull top at the surface) and sinks from there.
         """
         w, h = self.weight_n, self.hull_height_m
         if self.buoyancy_n <= w:
-            return 0.5 * h
-        lo, hi = -0.5 * h, 0.5 * h
+            return 0.5 * h - self.r_b_m[2]
+        lo, hi = -0.5 * h - self.r_b_m[2], 0.5 * h - self.r_b_m[2]
         for _ in range(200):
             mid = 0.5 * (lo + hi)
             if mid == lo or mid == hi:
@@ -270,7 +271,17 @@ class DoubleHullAuv:
         W, B = self.weight_n, self.buoyancy_n
         xb, yb, zb = pr["x_b"], pr["y_b"], pr["z_b"]
         h = self.hull_height_m
-        inv_h, z_top = 1.0 / h, -0.5 * h     # s = (z - z_top)/h: 0 = hull just out, 1 = hull just under
+        inv_h = 1.0 / h
+        # free surface: the buoyancy B is shared by four stations (two per hull), x_b -+ sx, y_b -+ sy, z_b;
+        # station i sits at depth z + e . p_i (e = third row of R) and gives B/4 times its submerged fraction
+        # smootherstep((depth_i + h/2)/h). Fully submerged this is exactly B acting at r_b.
+        sx, sy = pr["station_x_m"], pr["hull_y_m"]
+        st = ((xb + sx, yb - sy), (xb + sx, yb + sy), (xb - sx, yb - sy), (xb - sx, yb + sy))
+        b4 = 0.25 * B
+        # deeper than this every station is submerged whatever the attitude: the plain point-CB formula
+        z_deep = 0.5 * h + max(math.sqrt(px * px + py * py + zb * zb) for px, py in st)
+        bxb, byb, bzb = B * xb, B * yb, B * zb
+        hh = 0.5 * h
         vcn, vce, vcd = self._current
         has_current = vcn != 0.0 or vce != 0.0 or vcd != 0.0
         cos, sin, fabs = math.cos, math.sin, math.fabs
@@ -304,17 +315,25 @@ class DoubleHullAuv:
             p2x = m44 * p
             p2y = m35 * wr + m55 * q
             p2z = m26 * vr + m66 * r
-            # restoring, eq. (4.6) with r_g = 0 and the free surface
-            s = (z - z_top) * inv_h
-            if s >= 1.0:
-                bf = B
-            elif s <= 0.0:
-                bf = 0.0
+            # restoring, eq. (4.6) with r_g = 0, buoyancy through the free-surface stations
+            if z >= z_deep:
+                sb, sbx, sby, sbz = B, bxb, byb, bzb
             else:
-                bf = B * s * s * s * (10.0 + s * (6.0 * s - 15.0))
-            wmb = W - bf
-            bcc = bf * r22
-            bcs = bf * r21
+                sb = sbx = sby = 0.0
+                zc = z + r22 * zb + hh
+                for px, py in st:
+                    sv = (zc - sth * px + r21 * py) * inv_h
+                    if sv >= 1.0:
+                        bi = b4
+                    elif sv <= 0.0:
+                        continue
+                    else:
+                        bi = b4 * sv * sv * sv * (10.0 + sv * (6.0 * sv - 15.0))
+                    sb += bi
+                    sbx += bi * px
+                    sby += bi * py
+                sbz = sb * zb
+            wmb = W - sb
             # tau - C nu_r - D nu_r - g, term by term (hydrodynamic derivatives are RHS forces)
             au = fabs(ur)
             fx = (X - (q * p1z - r * p1y) + (X_u + X_uu * au) * ur - wmb * sth)
@@ -323,11 +342,11 @@ class DoubleHullAuv:
             fz = (Z - (p * p1y - q * p1x) + (Z_w + Z_uw * au + Z_ww * fabs(wr)) * wr + Z_uq * ur * q
                   + wmb * r22)
             fk = (K - (vr * p1z - wr * p1y + q * p2z - r * p2y) + (K_p + K_pp * fabs(p)) * p
-                  - yb * bcc + zb * bcs)
+                  - sby * r22 + sbz * r21)
             fm = (Mm - (wr * p1x - ur * p1z + r * p2x - p * p2z) + (M_q + M_uq * ur + M_qq * fabs(q)) * q
-                  + M_uw * ur * wr + zb * bf * sth + xb * bcc)
+                  + M_uw * ur * wr + sbz * sth + sbx * r22)
             fn = (N - (ur * p1y - vr * p1x + p * p2y - q * p2x) + (N_r + N_ur * ur + N_rr * fabs(r)) * r
-                  + N_uv * ur * vr - xb * bcs - yb * bf * sth)
+                  + N_uv * ur * vr - sbx * r21 - sby * sth)
             # nu_dot = M^-1 (...) - omega x nu_c   (nu_c_dot = -omega x nu_c for a constant NED current)
             du = i11 * fx
             dv = i22 * fy + i26 * fn

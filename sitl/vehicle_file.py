@@ -45,7 +45,9 @@ class Entry:
 SCHEMA: tuple[Entry, ...] = (
     # geometry
     Entry("geometry", "length_m", "m", "overall length of the vehicle", POS),
-    Entry("geometry", "hull_height_m", "m", "vertical extent of the displacing hulls (free-surface model)", POS),
+    Entry("geometry", "hull_height_m", "m", "vertical extent of the displacing hulls, centred on the CB (free surface)", POS),
+    Entry("geometry", "hull_y_m", "m", "hull axes at y = y_b -+ hull_y_m (free-surface buoyancy stations)", NONNEG),
+    Entry("geometry", "station_x_m", "m", "buoyancy stations at x = x_b -+ station_x_m on each hull (free surface)", NONNEG),
     Entry("geometry", "arm_horizontal_m", "m", "b: horizontal thrusters at y = -b (0 port) and +b (1 starboard)", POS),
     Entry("geometry", "arm_vertical_m", "m", "a: vertical thrusters at x = +a (2 fore) and -a (3 aft)", POS),
     # rigid body (origin at CG, principal axes)
