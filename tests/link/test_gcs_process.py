@@ -23,12 +23,14 @@ class Gcs:
         self.conn = conn
         self.heartbeat = True
         self._next_hb = 0.0
+        self.last_hb_s = 0.0
         self.log: list = []
 
     def _tick(self) -> None:
         now = time.monotonic()
         if self.heartbeat and now >= self._next_hb:
             self._next_hb = now + 1.0
+            self.last_hb_s = now
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
     def wait(self, mtype, cond=None, timeout_s: float = 20.0):
@@ -145,8 +147,8 @@ def test_telemetry_rates_in_vehicle_time_and_set_message_interval(vehicle):
     g.wait("LOCAL_POSITION_NED")
     assert rate("LOCAL_POSITION_NED", 6) == pytest.approx(2.0, rel=0.05)
     # the perf values of the loop arrive as NAMED_VALUE_FLOAT
-    hz = g.wait("NAMED_VALUE_FLOAT", lambda m: m.name == "LOOP_HZ")
-    assert hz.value > 0.0
+    hz = g.wait("NAMED_VALUE_FLOAT", lambda m: m.name == "LOOP_HZ" and m.value > 0.0)   # after the first 1 s window
+    assert hz.value < 100_000.0
 
 
 def test_ground_station_loss_failsafe_surfaces(vehicle):
@@ -158,10 +160,9 @@ def test_ground_station_loss_failsafe_surfaces(vehicle):
     assert g.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 16).result == mavlink.MAV_RESULT_ACCEPTED
     g.wait("HEARTBEAT", lambda m: m.custom_mode == 16)
     g.heartbeat = False
-    t0 = time.monotonic()
     txt = g.wait("STATUSTEXT", lambda m: m.text.startswith("Failsafe"), timeout_s=10.0)
     assert "ground station lost" in txt.text and txt.severity == mavlink.MAV_SEVERITY_CRITICAL
-    assert 1.0 <= time.monotonic() - t0 <= 4.0
+    assert 1.5 <= time.monotonic() - g.last_hb_s <= 3.5             # FS_GCS_TIMEOUT after the last heartbeat
     hb = g.wait("HEARTBEAT", lambda m: m.custom_mode == 9)
     assert hb.system_status == mavlink.MAV_STATE_CRITICAL and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     g.heartbeat = True
