@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import math
 import os
+import select
 import sys
 
 from pymavlink import mavutil
@@ -150,11 +151,19 @@ class GcsLink:
             self.conn.write = self._serial_write      # never block the loop on a full serial device
         # datagram links frame per datagram; byte streams (serial, TCP) parse across reads
         self._recv = self._recv_datagram if isinstance(self.conn, mavutil.mavudp) else self.conn.recv_msg
+        # "anything to read?" costs one poll(0) instead of a failing recvfrom and a parser call
+        self._poller = None
+        fd = getattr(self.conn, "fd", None)
+        if isinstance(fd, int) and fd >= 0:
+            self._poller = select.poll()
+            self._poller.register(fd, select.POLLIN)
         self._texts: collections.deque = collections.deque(maxlen=STATUSTEXT_QUEUE)
         self._text_id = 0
         self._gcs_seen = False
         self._gcs_last_s = -math.inf
         self._fs_active = False
+        self._fs_timeout_s = params.get("FS_GCS_TIMEOUT")
+        params.on_change(self._on_param)
         self.missions = MissionProtocol(self, store)
         self.commands = CommandHandler(self)
         self.param_protocol = ParamProtocol(self)
@@ -267,19 +276,21 @@ class GcsLink:
         """
         self.vehicle_time_us = vehicle_time_us
         self.wall_s = wall_s
-        recv = self._recv
-        stats = self.stats
-        for _ in range(MAX_RX_PER_UPDATE):
-            try:
-                m = recv()
-            except Exception as e:     # a socket or serial error, or a parser corner case: drop and go on
-                stats.rx_bad += 1
-                self.health.gcs_bad += 1
-                stats.last_error = f"receive: {e}"
-                break
-            if m is None:
-                break
-            self._handle(m, wall_s)
+        poller = self._poller
+        if poller is None or poller.poll(0) or self.mav.buf_len() > 0:
+            recv = self._recv
+            stats = self.stats
+            for _ in range(MAX_RX_PER_UPDATE):
+                try:
+                    m = recv()
+                except Exception as e:     # a socket or serial error, or a parser corner case: drop, go on
+                    stats.rx_bad += 1
+                    self.health.gcs_bad += 1
+                    stats.last_error = f"receive: {e}"
+                    break
+                if m is None:
+                    break
+                self._handle(m, wall_s)
         if self.missions.upload is not None:
             self.missions.update(wall_s)
         self._check_gcs(wall_s)
@@ -343,11 +354,17 @@ class GcsLink:
             self.mav.timesync_send(self.vehicle_time_us * 1000, m.ts1)
 
     # --- ground-station-loss failsafe ---------------------------------------------------------------------
+    def _on_param(self, name: str, value: float) -> None:
+        if name == "FS_GCS_TIMEOUT":
+            self._fs_timeout_s = value
+
     def _check_gcs(self, wall_s: float) -> None:
         if not self._gcs_seen:
             return
         health = self.health
-        lost = wall_s - self._gcs_last_s > self.params.get("FS_GCS_TIMEOUT")
+        lost = wall_s - self._gcs_last_s > self._fs_timeout_s
+        if lost == self._fs_active and (lost or health.gcs_ok):
+            return                                   # no change
         if lost and not self._fs_active:
             self._fs_active = True
             health.gcs_ok = False
