@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from pymavlink import mavutil
 
-from gcs.client import LinkError, VehicleClient
+from gcs.client import LinkError, VehicleClient, mode_name
 from gcs.missions.model import Home, Mission
 
 __all__ = ["fly_mission", "RunResult", "Progress"]
@@ -121,8 +121,10 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
     except LinkError as e:
         res.reason = str(e)
         return res
-    res.start_s = client.vehicle_time_s
-    progress.event(f"mission started at vehicle time {res.start_s:.1f} s")
+    progress.event(f"mission started at vehicle time {client.vehicle_time_s:.1f} s")
+    # Events carry no timestamp: like gcs.summary, date them by the next position sample (the tick they
+    # happened at, with positions streamed at the loop rate).
+    pending: list = ["start"]
     if timeout_s is None:
         length, prev = 0.0, (0.0, 0.0, 0.0)
         for p in points:
@@ -154,20 +156,28 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
                 seq = msg.seq
                 if 1 <= seq <= n and seq not in reached_seqs:
                     reached_seqs.add(seq)
-                    res.reached.append((seq, now_s))
-                    d = _planar(pos, points[seq - 1]) if pos else math.nan
-                    progress.event(f"waypoint {seq}/{n} reached at t={now_s - res.start_s:.1f} s "
-                                   f"(distance {d:.2f} m)")
-                    if seq == n:
-                        res.complete_s = now_s
-                        progress.event(f"mission complete in {res.mission_time_s:.1f} s; station keeping "
-                                       f"{station_keep_s:g} s")
+                    pending.append(seq)
                     current = min(seq + 1, n)
             elif t == "MISSION_CURRENT":
                 if 1 <= msg.seq <= n and not reached_seqs >= set(range(1, n + 1)):
                     current = max(current, msg.seq)
             elif t == "LOCAL_POSITION_NED":
                 pos = (msg.x, msg.y, msg.z)
+                t_pos = msg.time_boot_ms / 1000.0
+                for ev in pending:
+                    if ev == "start":
+                        res.start_s = t_pos
+                        continue
+                    res.reached.append((ev, t_pos))
+                    progress.event(f"waypoint {ev}/{n} reached at t={t_pos - res.start_s:.1f} s "
+                                   f"(distance {_planar(pos, points[ev - 1]):.2f} m)")
+                    if ev == n:
+                        res.complete_s = t_pos
+                        progress.event(f"mission complete in {res.mission_time_s:.1f} s; station keeping "
+                                       f"{station_keep_s:g} s")
+                pending.clear()
+                if res.start_s != res.start_s:
+                    continue
                 speed = math.sqrt(msg.vx * msg.vx + msg.vy * msg.vy + msg.vz * msg.vz)
                 done = len(reached_seqs)
                 tgt = points[current - 1]
@@ -186,7 +196,6 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
                     res.reason = "vehicle disarmed during the mission" + _why(client)
                     return res
                 if client.custom_mode != 3:
-                    from gcs.client import mode_name
                     res.reason = f"vehicle left AUTO (now {mode_name(client.custom_mode)})" + _why(client)
                     return res
             elif t == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_WARNING:
@@ -197,7 +206,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
                 res.reason = (f"mission complete: {n} waypoints in {res.mission_time_s:.1f} s, "
                               f"station keeping {now_s - res.complete_s:.1f} s")
                 return res
-            if now_s - res.start_s > timeout_s:
+            if res.start_s == res.start_s and now_s - res.start_s > timeout_s:
                 res.reason = (f"timeout: waypoint {current}/{n} not reached after {timeout_s:.0f} s of vehicle time"
                               if res.complete_s != res.complete_s else "timeout during station keeping")
                 return res
