@@ -300,3 +300,17 @@ def test_fuzzed_messages_never_escape_update(bench):
     # and the vehicle still answers
     bench.flush()
     assert bench.command(CMD.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == 0
+
+
+def test_pymavlink_high_level_helpers_as_mavproxy_uses_them(bench):
+    """mavutil's own set_mode (ArduSub names through the heartbeat's type) and arducopter_arm work unchanged."""
+    g = bench.gcs
+    g.target_system, g.target_component = 1, 1
+    _heartbeat(bench)
+    assert "POSHOLD" in g.mode_mapping() and g.mode_mapping()["SURFACE"] == 9
+    g.set_mode("POSHOLD")
+    assert bench.expect("COMMAND_ACK", lambda m: m.command == CMD.MAV_CMD_DO_SET_MODE).result == 0
+    g.arducopter_arm()
+    assert bench.expect("COMMAND_ACK", lambda m: m.command == CMD.MAV_CMD_COMPONENT_ARM_DISARM).result == 0
+    _heartbeat(bench)
+    assert g.motors_armed() and g.flightmode == "POSHOLD"

@@ -349,3 +349,26 @@ def test_item_reached_events_follow_the_core(bench):
         assert cur.total == 5
     assert reached == [1, 2, 3]
     assert bench.core.reached_count == 3
+
+
+def test_qgc_wpl_file_uploaded_the_mavproxy_way(bench, tmp_path):
+    """pymavlink's mavwp reads a QGC WPL 110 file (seq 0 home) and yields the items MAVProxy sends."""
+    from pymavlink import mavwp
+    from firmware_py.geo import global_from_ned
+    lines = ["QGC WPL 110", "0\t1\t0\t16\t0\t0\t0\t0\t38.4\t-9.3\t0\t1"]
+    for i, (n, e, d) in enumerate(TABLE1, 1):
+        lat, lon = global_from_ned(n, e, 38.40, -9.30)
+        lines.append(f"{i}\t0\t3\t16\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t{-d}\t1")
+    path = tmp_path / "table1.waypoints"
+    path.write_text("\n".join(lines) + "\n")
+    wpl = mavwp.MAVWPLoader(target_system=1, target_component=1)
+    assert wpl.load(str(path)) == 5
+    bench.gcs.mav.mission_count_send(1, 1, wpl.count(), 0)
+    while True:
+        m = bench.expect({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
+        if m.get_type() == "MISSION_ACK":
+            break
+        bench.gcs.mav.send(wpl.wp(m.seq))              # MISSION_ITEM (float), as loaded
+    assert m.type == mavlink.MAV_MISSION_ACCEPTED
+    assert wpl.wp(1).get_type() == "MISSION_ITEM"
+    assert_table1_in_core(bench, tol=0.45)     # float32 latitude: steps of 3.8e-6 deg = 0.42 m at 38 deg
