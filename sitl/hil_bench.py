@@ -7,7 +7,7 @@
 - Both processes are pinned to the same CPU when permitted: a lockstep pair spends most of its time
   waking the other side, and a same-CPU wake-up is far cheaper than a cross-CPU one.
 
-``python -m sitl.hil_bench [SECONDS]`` prints ``{"lockstep_exchanges_per_s": ...}``.
+``python -m sitl.hil_bench [SECONDS] [--rate HZ] [--no-pin]`` prints ``{"lockstep_exchanges_per_s": ...}``.
 """
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ def _pick_cpu() -> int | None:
     return cpus[-1] if cpus else None
 
 
-def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: bool = True) -> float:
+def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: bool = True,
+                             rate_hz: float = 50.0) -> float:
     """Lockstep exchanges (ODOMETRY out, HIL_ACTUATOR_CONTROLS back, one control step) per wall second.
 
     Parameters
@@ -47,6 +48,8 @@ def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: b
     seconds : measuring time, s (after the warm-up)
     warmup_s : exchanges not counted at the start, s
     pin : pin the server and this process to one CPU when permitted
+    rate_hz : the server's control rate; each exchange integrates one period (50 Hz: 4 RK4 steps of 5 ms,
+        200 Hz and above: one step), so the figure includes the model's cost
 
     Returns
     -------
@@ -54,7 +57,8 @@ def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: b
     """
     port = _free_udp_port()
     cpu = _pick_cpu() if pin else None
-    args = [sys.executable, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{port}", "--speedup", "0", "--quiet"]
+    args = [sys.executable, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{port}", "--speedup", "0", "--quiet",
+            "--rate", f"{rate_hz:g}"]
     if cpu is not None:
         args += ["--cpu", str(cpu)]
     old_affinity = None
@@ -80,7 +84,7 @@ def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: b
         t_start = t_end = None
         while True:
             now = time.monotonic()
-            if t_start is None and count == 0 and now > deadline:
+            if count == 0 and (now > deadline or proc.poll() is not None):
                 err = proc.stderr.read1(4096).decode(errors="replace") if proc.poll() is not None else ""
                 raise RuntimeError(f"the HIL server did not answer on udp port {port}: {err.strip()}")
             if t_end is not None and now >= t_end:
@@ -125,13 +129,27 @@ def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: b
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    import argparse
+
+    class _Parser(argparse.ArgumentParser):
+        def error(self, message: str):
+            self.exit(2, f"sitl.hil_bench: error: {message}\n")
+
+    p = _Parser(prog="python -m sitl.hil_bench", description="Lockstep exchanges per second against a "
+                "minimal pymavlink peer (prints JSON).")
+    p.add_argument("seconds", nargs="?", type=float, default=2.0, help="measuring time, s (default 2)")
+    p.add_argument("--rate", type=float, default=50.0, help="server control rate, Hz (default 50)")
+    p.add_argument("--no-pin", action="store_true", help="do not pin both processes to one CPU")
+    args = p.parse_args(argv)
+    if not args.seconds > 0.0:
+        p.error(f"seconds {args.seconds:g}: must be positive")
     try:
-        seconds = float(argv[0]) if argv else 2.0
-    except ValueError:
-        print(f"sitl.hil_bench: error: seconds {argv[0]!r} is not a number", file=sys.stderr)
-        return 2
-    print(json.dumps({"lockstep_exchanges_per_s": round(lockstep_exchanges_per_s(seconds), 1)}))
+        rate = lockstep_exchanges_per_s(args.seconds, pin=not args.no_pin, rate_hz=args.rate)
+    except RuntimeError as e:
+        print(f"sitl.hil_bench: error: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps({"lockstep_exchanges_per_s": round(rate, 1), "rate_hz": args.rate,
+                      "pinned": not args.no_pin}))
     return 0
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import struct
+import time
 
 from fastcrc import crc16
 
@@ -37,15 +38,11 @@ def test_every_kind_of_bad_input_is_counted_reported_and_survived(spawn, udp_por
         while nxt.time_usec == odo.time_usec:
             nxt = ap.recv_type("ODOMETRY", 5.0)
         assert nxt.time_usec == odo.time_usec + 20_000
-        text = None
-        for _ in range(50):                                                 # STATUSTEXT within about 1 s
-            msg = ap.recv_type("STATUSTEXT", 3.0)
-            if msg is not None and "crc" in msg.text:
-                text = msg.text
-                break
-        assert text is not None, "no STATUSTEXT reporting the bad input"
-        assert text.startswith("sitl bad input: ") and "1 crc" in text and "2 nan" in text
-        assert msg.severity == mavlink.MAV_SEVERITY_WARNING
+        # the last report (1 Hz, when a counter grew) carries the final counts, as one text or in chunks
+        want = "sitl bad input: 1 crc, 3 garbage, 1 unknown, 2 nan, 2 range"
+        texts = _statustexts(ap, until=lambda t: t == want, timeout_s=4.0)
+        assert want in texts, texts
+        assert all(t.startswith("sitl bad input: ") for t in texts)
         ap.fly(3, [0.2, 0.2, 0.0, 0.0], odo=nxt)                             # still serving
     finally:
         ap.close()
@@ -53,6 +50,28 @@ def test_every_kind_of_bad_input_is_counted_reported_and_survived(spawn, udp_por
     assert " 7 steps, " in line
     assert "bad: 1 crc, 3 garbage, 1 unknown, 2 nan, 2 range, 0 stale, 0 dup, 0 future; 1 other" in line, line
     assert "Traceback" not in log_text(proc)
+
+
+def _statustexts(ap, until, timeout_s: float) -> list[str]:
+    """STATUSTEXTs from the plant, MAVLink 2 chunks (same id, chunk_seq 0, 1, ...) joined, until one matches."""
+    texts, chunks = [], {}
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        msg = ap.recv_type("STATUSTEXT", max(0.0, end - time.monotonic()))
+        if msg is None:
+            break
+        assert msg.severity == mavlink.MAV_SEVERITY_WARNING
+        if msg.id == 0:
+            texts.append(msg.text)
+        else:
+            parts = chunks.setdefault(msg.id, [])
+            assert msg.chunk_seq == len(parts)
+            parts.append(msg.text)
+            if len(msg.text) < 50:                  # a short (or empty) chunk ends the text
+                texts.append("".join(chunks.pop(msg.id)))
+        if texts and until(texts[-1]):
+            break
+    return texts
 
 
 def _fly_log(spawn, port, log, segments):
