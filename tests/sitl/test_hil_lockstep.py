@@ -129,7 +129,7 @@ def test_stale_duplicate_and_future_stamps_are_counted_and_ignored(spawn, udp_po
 
 
 def test_max_time_ends_the_run_with_a_summary(spawn, udp_port):
-    proc = spawn(sitl_args(udp_port, "--max-time", "0.5"), name="sitl")
+    proc = spawn(sitl_args(udp_port, "--max-time", "0.5", "--cpu", "4095"), name="sitl")   # no such CPU: unpinned
     ap = Autopilot(udp_port)
     try:
         odo = ap.connect()
@@ -146,7 +146,7 @@ def test_max_time_ends_the_run_with_a_summary(spawn, udp_port):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_ends_the_run_cleanly_with_one_summary_line(spawn, udp_port, sig):
-    proc = spawn(sitl_args(udp_port), name="sitl")
+    proc = spawn(sitl_args(udp_port, "--cpu", "0"), name="sitl")
     ap = Autopilot(udp_port)
     try:
         ap.fly(10, FORWARD)
