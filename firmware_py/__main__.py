@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import math
+import os
+import resource
 import signal
 import sys
 import time
@@ -64,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", metavar="MODE",
                    help="flight mode at start: " + ", ".join(MODE_NAMES) + " or its ArduSub number")
     p.add_argument("--perf", action="store_true", help="print the timing table on exit")
+    p.add_argument("--perf-json", metavar="FILE",
+                   help="write every timing figure, CPU use, RSS growth and link counters as JSON on exit")
     p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N (skipped if not permitted)")
     p.add_argument("--fifo", action="store_true", help="SCHED_FIFO priority 50 (quietly skipped if not permitted)")
     p.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds (wall)")
@@ -198,6 +203,10 @@ class Firmware:
         params.on_change(self._on_param)
         self.stop_reason = None
         self._t_boot = self.wall()
+        self._wall0 = self._wall1 = self._t_boot
+        self._usage0 = self._usage1 = 0.0
+        self._rss0 = self._rss1 = 0
+        self.realtime_applied = {"cpu": None, "fifo": False, "notes": []}
 
     # --- tasks --------------------------------------------------------------------------------------------
     def _build_scheduler(self, rate: float) -> None:
@@ -273,8 +282,11 @@ class Firmware:
         gc.freeze()
         gc.disable()
         self.perf.gc_hook_install()
-        sched.start(wall_s=wall())
-        self.perf.report(wall())
+        self._usage0 = _cpu_s()
+        self._rss0 = _rss_kib()
+        self._wall0 = wall()
+        sched.start(wall_s=self._wall0)
+        self.perf.report(self._wall0)
         if self.lockstep:
             while self.stop_reason is None:
                 plant.poll(IDLE_WAIT_S)
@@ -293,6 +305,9 @@ class Firmware:
 
     def shutdown(self) -> None:
         """Thrust to zero, a last STATUSTEXT, close the links."""
+        self._wall1 = self.wall()
+        self._usage1 = _cpu_s()
+        self._rss1 = _rss_kib()
         self.perf.gc_hook_remove()
         try:
             self.core.arm(False)
@@ -305,6 +320,41 @@ class Firmware:
             pass
         self.gcs.close()
         self.plant.close()
+
+
+    def report(self) -> dict:
+        """Every figure of the run (``--perf-json``): timing, CPU, memory, link counters."""
+        d = self.perf.as_dict()
+        wall_s = self._wall1 - self._wall0
+        cpu_s = self._usage1 - self._usage0
+        h = self.health
+        d.update({
+            "mode": "lockstep" if self.lockstep else "realtime",
+            "wall_s": wall_s, "cpu_s": cpu_s, "cpu_percent": 100.0 * cpu_s / wall_s if wall_s > 0 else 0.0,
+            "rss_start_kib": self._rss0, "rss_end_kib": self._rss1, "rss_growth_kib": self._rss1 - self._rss0,
+            "t0_wall_s": self.sched.t0, "period_s": self.sched.period_s,
+            "tick_log": self.perf.tick_log(),
+            "realtime_setup": self.realtime_applied,
+            "plant": {"rx": h.plant_rx, "bad": h.plant_bad, "dup": h.plant_dup, "back": h.plant_back,
+                      "timeouts": h.plant_timeouts, **self.plant.counters},
+            "gcs": {"tx_msgs": self.gcs.mav.total_packets_sent, **self.gcs.stats.as_dict()},
+            "stop_reason": self.stop_reason,
+        })
+        return d
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _rss_kib() -> int:
+    """Resident set size, KiB (Linux /proc; 0 elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+    except (OSError, ValueError, IndexError):
+        return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -328,6 +378,13 @@ def main(argv: list[str] | None = None) -> int:
         fw.shutdown()
         if args.perf:
             print(fw.perf.table(), flush=True)
+        if args.perf_json:
+            try:
+                with open(args.perf_json, "w") as f:
+                    json.dump(fw.report(), f, indent=1)
+            except OSError as e:
+                print(f"auv-firmware: error: --perf-json {args.perf_json}: {e.strerror}", file=sys.stderr)
+                return 2
     print(f"firmware: stopped ({fw.stop_reason}): {fw.perf.ticks} ticks, plant rx {fw.health.plant_rx}, "
           f"dup {fw.health.plant_dup}, bad {fw.health.plant_bad}, timeouts {fw.health.plant_timeouts}",
           file=sys.stderr, flush=True)

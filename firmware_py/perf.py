@@ -14,6 +14,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from array import array
 
 __all__ = ["Histogram", "TaskStats", "Perf"]
 
@@ -129,6 +130,7 @@ class Perf:
         print(perf.table())
     """
     LONG_LOOP_FACTOR = 1.2   # a loop counts as "long" past 1.2x its period (ArduPilot PerfInfo)
+    TICK_RING = 4096         # wake-ups kept in the tick ring (82 s at 50 Hz, 4 s at 1 kHz)
 
     def __init__(self, rate_hz: float):
         self.rate_hz = float(rate_hz)
@@ -137,6 +139,8 @@ class Perf:
         self.wake_win = Histogram()           # the same, current 1 Hz window
         self.latency_hist = Histogram()       # lockstep: ODOMETRY received -> HIL_ACTUATOR_CONTROLS sent, us
         self.ticks = 0                        # control ticks since start
+        self.first_tick_t = self.last_tick_t = 0.0         # vehicle time of the first and latest tick, s
+        self.first_tick_wall = self.last_tick_wall = 0.0   # their wall (monotonic) times, s
         self.slips = 0                        # late-by-more-than-a-period events (the schedule resynced)
         self.missed = 0                       # deadlines skipped by those resyncs
         self.long_loops = 0                   # ticks whose work took more than 1.2 periods
@@ -155,6 +159,10 @@ class Perf:
         self._reported_overruns = 0
         self._gc_t0 = 0.0
         self._gc_hooked = False
+        # a ring of the last TICK_RING wake-ups (grid index, wall time) for checking the grid from outside
+        self.tick_ring_k = array("q", bytes(8 * self.TICK_RING))
+        self.tick_ring_t = array("d", bytes(8 * self.TICK_RING))
+        self._ring_n = 0
 
     # --- written by the scheduler -------------------------------------------------------------------------
     def add_task(self, name: str, rate_hz: float, budget_us: float) -> TaskStats:
@@ -168,8 +176,27 @@ class Perf:
         self.wake_hist.add(us)
         self.wake_win.add(us)
 
-    def tick(self, busy_s: float, period_s: float) -> None:
-        """One control tick whose tasks took ``busy_s`` in all."""
+    def record_wake(self, k: int, wall_s: float) -> None:
+        """Wall time of the wake-up for deadline ``k`` into the ring (overwrites the oldest)."""
+        i = self._ring_n % self.TICK_RING
+        self.tick_ring_k[i] = k
+        self.tick_ring_t[i] = wall_s
+        self._ring_n += 1
+
+    def tick_log(self) -> list[tuple[int, float]]:
+        """The wake-ups in the ring, oldest first, as (deadline index, wall time s)."""
+        n = min(self._ring_n, self.TICK_RING)
+        start = self._ring_n - n
+        return [(self.tick_ring_k[(start + j) % self.TICK_RING], self.tick_ring_t[(start + j) % self.TICK_RING])
+                for j in range(n)]
+
+    def tick(self, busy_s: float, period_s: float, t_s: float = 0.0, wall_s: float = 0.0) -> None:
+        """One control tick at vehicle time ``t_s`` (wall ``wall_s``) whose tasks took ``busy_s`` in all."""
+        if self.ticks == 0:
+            self.first_tick_t = t_s
+            self.first_tick_wall = wall_s
+        self.last_tick_t = t_s
+        self.last_tick_wall = wall_s
         self.ticks += 1
         self._win_ticks += 1
         self._win_busy_s += busy_s
@@ -235,7 +262,15 @@ class Perf:
                 "latency_p50_us": self.latency_hist.percentile(50.0),
                 "latency_p99_us": self.latency_hist.percentile(99.0),
                 "latency_max_us": self.latency_hist.max_us, "latency_n": self.latency_hist.n,
+                "first_tick_t_s": self.first_tick_t, "last_tick_t_s": self.last_tick_t,
+                "first_tick_wall_s": self.first_tick_wall, "last_tick_wall_s": self.last_tick_wall,
+                "realtime_factor": self.realtime_factor(),
                 "tasks": [t.as_dict() for t in self.tasks]}
+
+    def realtime_factor(self) -> float:
+        """Vehicle time over wall time between the first and the latest tick (lockstep speed); 0 if unknown."""
+        span = self.last_tick_wall - self.first_tick_wall
+        return (self.last_tick_t - self.first_tick_t) / span if span > 0.0 else 0.0
 
     def table(self) -> str:
         """The timing table printed on exit (``--perf``)."""

@@ -100,6 +100,7 @@ class Scheduler:
         self.tick_t = 0.0               # deadline of the current tick, wall s
         self.tick_dt = self.period_s    # dt handed to every-tick tasks in the current tick
         self.started = False
+        self._skip_next = False
 
     # --- set-up -------------------------------------------------------------------------------------------
     def start(self, t_s: float | None = None, wall_s: float | None = None) -> None:
@@ -113,6 +114,7 @@ class Scheduler:
         self.k = -1                     # the first wait_next() returns at once, for deadline 0 = t0
         self.tick_t = wall - self.period_s
         self.tick_dt = self.period_s
+        self._skip_next = False
         for i in self._slow:
             base = wall if self._is_wall[i] else t
             self._next_t[i] = base
@@ -145,19 +147,28 @@ class Scheduler:
         """
         period = self.period_s
         k = self.k + 1
+        perf = self.perf
+        if self._skip_next:
+            # the tick that resynced ran less than half a period before this deadline: skip it too, so that
+            # two ticks never come closer than half a period after a stall
+            self._skip_next = False
+            k += 1
+            perf.missed += 1
         deadline = self.t0 + k * period
         clock = self.clock
         clock.sleep_until(deadline)
-        late = clock.now() - deadline
-        perf = self.perf
+        woke = clock.now()
+        late = woke - deadline
         perf.wake(late)
         if late > period:
-            # a host pause or a long task: skip the deadlines that passed (no burst to "catch up")
+            # a host pause or a long task: skip the deadlines that passed (no burst to "catch up"), keep the grid
             skip = int(late / period)
             k += skip
             deadline = self.t0 + k * period
             perf.slips += 1
             perf.missed += skip
+            self._skip_next = deadline + period - woke < 0.5 * period
+        perf.record_wake(k, woke)
         dt = deadline - self.tick_t
         lo = 0.5 * period
         hi = 2.0 * period
@@ -193,7 +204,7 @@ class Scheduler:
                 self._error(i)
             stats[i].add((perf_counter() - a) * 1e6)
         self._run_slow(t_s, wall_s, True)
-        self.perf.tick(perf_counter() - t_begin, self.period_s)
+        self.perf.tick(perf_counter() - t_begin, self.period_s, t_s, wall_s)
 
     def idle(self, wall_s: float) -> None:
         """Lockstep, no new plant state: run the slow tasks that are due on the wall clock."""

@@ -60,7 +60,7 @@ def test_stall_is_one_slip_and_resync_without_burst():
     t0 = sched.t0
     for _ in range(11):             # deadlines 0..10
         sched.run_once()
-    clock.stall(3.5 * T)            # the next wake-up comes 3.5 periods late
+    clock.stall(3.3 * T)            # the next wake-up comes 3.3 periods late
     sched.run_once()
     assert perf.slips == 1
     assert perf.missed == 3         # deadlines 11, 12, 13 passed while stalled
@@ -76,7 +76,24 @@ def test_stall_is_one_slip_and_resync_without_burst():
     assert starts[0] == pytest.approx(t0 + 15 * T, abs=1e-9)
     assert perf.slips == 1
     # the stall shows in the lateness histogram
-    assert perf.wake_hist.max_us == pytest.approx(3.5 * T * 1e6, rel=1e-6)
+    assert perf.wake_hist.max_us == pytest.approx(3.3 * T * 1e6, rel=1e-6)
+
+
+def test_resync_keeps_half_a_period_to_the_next_tick():
+    clock, perf, sched, recs = make([("control", 0, 5000, 0.0, False)])
+    t0 = sched.t0
+    for _ in range(11):
+        sched.run_once()
+    clock.stall(3.9 * T)            # wakes at 14.9 T: deadline 15 would follow only 0.1 T later
+    sched.run_once()
+    assert sched.k == 14 and perf.slips == 1 and perf.missed == 3
+    sched.run_once()
+    assert sched.k == 16 and perf.missed == 4          # deadline 15 skipped as well
+    starts = [c[0] for c in recs["control"].calls]
+    assert starts[-1] - starts[-2] == pytest.approx(1.1 * T)
+    assert starts[-1] == pytest.approx(t0 + 16 * T)
+    sched.run_once()
+    assert sched.k == 17 and perf.slips == 1
 
 
 def test_late_by_less_than_a_period_is_not_a_slip():

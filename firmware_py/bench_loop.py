@@ -1,0 +1,345 @@
+"""The loop, lockstep and link parts of ``python -m firmware_py.bench`` (issue 6), with the physical limits beside.
+
+- ``loop_part``: the real firmware process in wall-clock mode against the real plant process (``sitl --realtime``)
+  at 50 Hz, 100 Hz and 1 kHz: wake-up lateness p50/p99/p99.9/max, missed deadlines, overruns, CPU %, garbage
+  collections, RSS growth; right after each, ``cyclictest`` (rt-tests, the C reference) at the same interval on
+  the same CPU with the same priority, and the ratio of the two p99s (None when cyclictest is absent).
+- ``lockstep_part``: the Table 1 mission flown in lockstep with PID and with LQR: real-time factor (vehicle time
+  over wall time), ODOMETRY-received to HIL_ACTUATOR_CONTROLS-sent latency p50/p99, garbage collections, RSS
+  growth, MAVLink messages per second through the plant link and the ground-station link.
+- ``plant_part``: the plant's RK4 steps per second (``sitl.bench``).
+- ``targets``: each issue-6 target as met or short, with the figure.
+
+Every child process is started here and stopped by its PID. The firmware reports through ``--perf-json``.
+``python -m firmware_py.bench_loop [--json] [--quick] [--part loop|lockstep|plant]``; ``firmware_py.bench``
+(the core part's owner) runs these parts through ``run_parts``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "targets", "run_parts", "main"]
+
+PY = sys.executable
+RATES = (50, 100, 1000)
+FORCE_ARM = 21196.0
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _cpus() -> list[int]:
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return []
+
+
+class _Child:
+    """A child process with its output in a temporary file; ``stop()`` ends it by PID."""
+
+    def __init__(self, args: list[str], workdir: Path, name: str):
+        self.log_path = workdir / f"{name}.log"
+        self._log = open(self.log_path, "wb")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                      start_new_session=True)
+
+    def stop(self, sig=signal.SIGINT, timeout_s: float = 10.0) -> int:
+        for s, t in ((sig, timeout_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if self.popen.poll() is not None:
+                break
+            try:
+                os.kill(self.popen.pid, s)
+            except ProcessLookupError:
+                break
+            try:
+                self.popen.wait(t)
+            except subprocess.TimeoutExpired:
+                continue
+        rc = self.popen.wait(5)
+        self._log.close()
+        return rc
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+
+# --- cyclictest ---------------------------------------------------------------------------------------------
+def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> dict | None:
+    """cyclictest at ``interval_us`` for ``seconds``: p50/p99/p99.9/max latency, us; None if not installed.
+
+    ``missed`` counts samples later than one interval (the same definition as the firmware's slips).
+    """
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return None
+    loops = max(1, int(seconds * 1e6 / interval_us))
+    args = [exe, "-q", "-m", "-p", str(priority), "-i", str(int(interval_us)), "-l", str(loops), "-h", "100000"]
+    if cpu is not None:
+        args += ["-a", str(cpu)]
+    try:
+        out = subprocess.run(args, capture_output=True, text=True, timeout=seconds * 3 + 30).stdout
+    except (subprocess.TimeoutExpired, OSError):
+        return None
+    hist = {}
+    overflow = 0
+    max_us = 0.0
+    for line in out.splitlines():
+        m = re.match(r"^(\d{6})\s+(\d+)", line)
+        if m:
+            hist[int(m.group(1))] = int(m.group(2))
+            continue
+        m = re.match(r"# Histogram Overflows:\s+(\d+)", line)
+        if m:
+            overflow = int(m.group(1))
+        m = re.match(r"# Max Latencies:\s+(\d+)", line)
+        if m:
+            max_us = float(m.group(1))
+    n = sum(hist.values()) + overflow
+    if n == 0:
+        return None
+
+    def pct(p: float) -> float:
+        rank = max(1, int(n * p / 100.0 + 0.999999))
+        acc = 0
+        for us in sorted(hist):
+            acc += hist[us]
+            if acc >= rank:
+                return float(us)
+        return max_us
+
+    missed = sum(c for us, c in hist.items() if us > interval_us) + overflow
+    return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
+            "missed": missed}
+
+
+# --- the loop against the plant -----------------------------------------------------------------------------
+def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, plant_cpu: int | None) -> dict:
+    plant_port, gcs_port = _free_port(), _free_port()
+    pj = workdir / f"loop{rate_hz}.json"
+    plant_args = [PY, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{plant_port}", "--realtime",
+                  "--rate", str(rate_hz), "--quiet"]
+    if plant_cpu is not None:
+        plant_args += ["--cpu", str(plant_cpu)]
+    fw_args = [PY, "-m", "firmware_py", "--realtime", "--rate", str(rate_hz), "--sim",
+               f"udpout:127.0.0.1:{plant_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--arm", "--mode",
+               "POSHOLD", "--fifo", "--duration", str(seconds), "--perf-json", str(pj)]
+    if fw_cpu is not None:
+        fw_args += ["--cpu", str(fw_cpu)]
+    plant = _Child(plant_args, workdir, f"sitl{rate_hz}")
+    fw = _Child(fw_args, workdir, f"fw{rate_hz}")
+    try:
+        fw.popen.wait(seconds + 60)
+    except subprocess.TimeoutExpired:
+        pass
+    finally:
+        fw.stop()
+        plant.stop()
+    try:
+        d = json.loads(pj.read_text())
+    except (OSError, ValueError):
+        raise RuntimeError(f"firmware at {rate_hz} Hz wrote no report:\n{fw.output()[-2000:]}") from None
+    ticks = d["ticks"]
+    return {"wake_p50_us": d["wake_p50_us"], "wake_p99_us": d["wake_p99_us"], "wake_p999_us": d["wake_p999_us"],
+            "wake_max_us": d["wake_max_us"], "missed": d["missed"], "slips": d["slips"], "ticks": ticks,
+            "missed_fraction": d["missed"] / (ticks + d["missed"]) if ticks else 0.0,
+            "overruns": d["overruns"], "cpu_percent": d["cpu_percent"], "gc_collections": d["gc_collections"],
+            "rss_growth_kib": d["rss_growth_kib"], "seconds": d["wall_s"],
+            "fifo": d["realtime_setup"]["fifo"], "cpu": d["realtime_setup"]["cpu"],
+            "control_avg_us": d["tasks"][0]["avg_us"], "plant_rx": d["plant"]["rx"]}
+
+
+def loop_part(seconds: float = 20.0, rates=RATES, workdir: Path | None = None) -> dict:
+    """The wall-clock loop at each rate, then cyclictest at the same interval; keyed by rate (str)."""
+    cpus = _cpus()
+    fw_cpu = cpus[-1] if cpus else None
+    plant_cpu = cpus[0] if len(cpus) > 1 else None
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
+        wd = Path(workdir or tmp)
+        for rate in rates:
+            r = _loop_once(rate, seconds, wd, fw_cpu, plant_cpu)
+            ct = cyclictest(int(round(1e6 / rate)), seconds, fw_cpu)
+            r["cyclictest_p99_us"] = ct["p99_us"] if ct else None
+            r["cyclictest"] = ct
+            r["p99_ratio"] = (r["wake_p99_us"] / ct["p99_us"]) if ct and ct["p99_us"] > 0 else None
+            out[str(rate)] = r
+    return out
+
+
+# --- lockstep: the Table 1 mission ----------------------------------------------------------------------------
+def _lockstep_once(controller: str, sim_s: float, workdir: Path, cpu: int | None) -> dict:
+    from gcs.client import VehicleClient
+    from gcs.missions import load_mission, table1_path
+    from gcs.missions.model import Home
+    from pymavlink import mavutil
+    mavlink = mavutil.mavlink
+
+    plant_port, gcs_port = _free_port(), _free_port()
+    pj = workdir / f"lockstep-{controller}.json"
+    fw_args = [PY, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{plant_port}", "--gcs",
+               f"udpout:127.0.0.1:{gcs_port}", "--controller", controller, "--perf-json", str(pj)]
+    plant_args = [PY, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{plant_port}", "--max-time", str(sim_s),
+                  "--quiet"]
+    if cpu is not None:                    # a lockstep pair on one CPU: each wake-up of the other side is cheap
+        fw_args += ["--cpu", str(cpu)]
+        plant_args += ["--cpu", str(cpu)]
+    gcs = VehicleClient(f"udpin:127.0.0.1:{gcs_port}")
+    fw = _Child(fw_args, workdir, f"fw-{controller}")
+    plant = None
+    try:
+        gcs.wait_heartbeat(timeout_s=30)
+        mission = load_mission(table1_path())
+        gcs.upload_mission(mission, mission.home or Home(38.40, -9.30))
+        gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, FORCE_ARM)
+        gcs.set_mode("AUTO")
+        gcs.close()                        # telemetry at 50x would only queue up in a socket nobody reads
+        plant = _Child(plant_args, workdir, f"sitl-{controller}")
+        plant.popen.wait(sim_s + 120)
+    finally:
+        gcs.close()
+        if plant is not None:
+            plant.stop()
+        fw.stop()
+    d = json.loads(pj.read_text())
+    span = d["last_tick_wall_s"] - d["first_tick_wall_s"]
+    p = d["plant"]
+    plant_msgs = p["odometry"] + p["heartbeat"] + p["other"] + p["sent"]
+    return {"realtime_factor": d["realtime_factor"], "latency_p50_us": d["latency_p50_us"],
+            "latency_p99_us": d["latency_p99_us"], "gc_collections": d["gc_collections"],
+            "rss_growth_kib": d["rss_growth_kib"], "ticks": d["ticks"], "sim_s": d["last_tick_t_s"],
+            "plant_link_msgs_per_s": plant_msgs / span if span > 0 else 0.0,
+            "gcs_link_msgs_per_s": d["gcs"]["tx_msgs"] / span if span > 0 else 0.0,
+            "control_avg_us": d["tasks"][0]["avg_us"], "gcs_link_avg_us": d["tasks"][1]["avg_us"]}
+
+
+def lockstep_part(sim_s: float = 600.0, workdir: Path | None = None) -> dict:
+    """Table 1 in lockstep for PID and LQR (``sim_s`` simulated seconds each; 600 s = the 10-minute mission)."""
+    cpus = _cpus()
+    cpu = cpus[-1] if cpus else None
+    runs = {}
+    with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
+        wd = Path(workdir or tmp)
+        for ctl in ("pid", "lqr"):
+            runs[ctl] = _lockstep_once(ctl, sim_s, wd, cpu)
+    return {"realtime_factor": {c: r["realtime_factor"] for c, r in runs.items()},
+            "latency_p50_us": max(r["latency_p50_us"] for r in runs.values()),
+            "latency_p99_us": max(r["latency_p99_us"] for r in runs.values()),
+            "gc_collections": sum(r["gc_collections"] for r in runs.values()),
+            "rss_growth_kib": max(r["rss_growth_kib"] for r in runs.values()),
+            "sim_s": sim_s, "runs": runs}
+
+
+def plant_part(seconds: float = 2.0) -> dict:
+    from sitl.bench import rk4_steps_per_s
+    return {"plant_rk4_steps_per_s": rk4_steps_per_s(seconds)}
+
+
+# --- targets --------------------------------------------------------------------------------------------------
+def targets(res: dict) -> list[tuple[str, bool | None, str]]:
+    """(target, met (None: not measured), figure) for each issue-6 target found in ``res``."""
+    out = []
+    core = res.get("core")
+    if core:
+        for ctl in ("pid", "lqr"):
+            k = f"{ctl}_step_us_median"
+            if k in core:
+                out.append((f"{ctl.upper()} control step <= 10 us median", core[k] <= 10.0, f"{core[k]:.2f} us"))
+        if "alloc_bytes_per_step" in core:
+            b = core["alloc_bytes_per_step"]
+            out.append(("0 bytes allocated per step", b == 0, f"{b} B"))
+    loop = res.get("loop", {})
+    r = loop.get("100")
+    if r:
+        ct = r["cyclictest_p99_us"]
+        out.append(("100 Hz: p99 wake-up <= cyclictest p99", None if ct is None else r["wake_p99_us"] <= ct,
+                    f"{r['wake_p99_us']:.1f} us vs " + ("no cyclictest" if ct is None else f"{ct:.0f} us")))
+        out.append((f"100 Hz: 0 missed deadlines in {r['seconds']:.0f} s", r["missed"] == 0,
+                    f"{r['missed']} missed of {r['ticks'] + r['missed']}"))
+    r = loop.get("1000")
+    if r:
+        out.append(("1 kHz: <= 0.1 % missed deadlines", r["missed_fraction"] <= 0.001,
+                    f"{100 * r['missed_fraction']:.3f} % ({r['missed']} of {r['ticks'] + r['missed']})"))
+    ls = res.get("lockstep")
+    if ls:
+        out.append((f"lockstep mission ({ls['sim_s']:.0f} s simulated): 0 garbage collections",
+                    ls["gc_collections"] == 0, f"{ls['gc_collections']}"))
+        out.append(("lockstep mission: RSS growth < 1 MiB", ls["rss_growth_kib"] < 1024,
+                    f"{ls['rss_growth_kib']} KiB"))
+        for ctl, rtf in ls["realtime_factor"].items():
+            out.append((f"lockstep Table 1 at 50 Hz, {ctl.upper()}: >= 50x real time", rtf >= 50.0, f"{rtf:.1f}x"))
+    return out
+
+
+def format_table(res: dict) -> str:
+    lines = []
+    loop = res.get("loop")
+    if loop:
+        lines.append(f"{'loop':<8}{'p50_us':>9}{'p99_us':>9}{'p99.9_us':>10}{'max_us':>10}{'missed':>8}"
+                     f"{'ticks':>8}{'cpu_%':>7}{'gc':>4}{'rss_kib':>8}{'ct_p99':>8}{'ratio':>7}")
+        for rate, r in loop.items():
+            ct = r["cyclictest_p99_us"]
+            lines.append(f"{rate + ' Hz':<8}{r['wake_p50_us']:>9.1f}{r['wake_p99_us']:>9.1f}{r['wake_p999_us']:>10.1f}"
+                         f"{r['wake_max_us']:>10.1f}{r['missed']:>8}{r['ticks']:>8}{r['cpu_percent']:>7.1f}"
+                         f"{r['gc_collections']:>4}{r['rss_growth_kib']:>8}"
+                         + (f"{ct:>8.0f}{r['p99_ratio']:>7.2f}" if ct is not None else f"{'absent':>8}{'-':>7}"))
+    ls = res.get("lockstep")
+    if ls:
+        for ctl, r in ls["runs"].items():
+            lines.append(f"lockstep {ctl}: {r['realtime_factor']:.1f}x real time over {r['sim_s']:.0f} s, latency "
+                         f"p50 {r['latency_p50_us']:.0f} us p99 {r['latency_p99_us']:.0f} us, {r['gc_collections']} gc, "
+                         f"RSS +{r['rss_growth_kib']} KiB, plant link {r['plant_link_msgs_per_s']:.0f} msg/s, "
+                         f"GCS link {r['gcs_link_msgs_per_s']:.0f} msg/s")
+    if "plant_rk4_steps_per_s" in res:
+        lines.append(f"plant RK4: {res['plant_rk4_steps_per_s']:.0f} steps/s")
+    for name, met, fig in targets(res):
+        lines.append(f"[{'met' if met else 'short' if met is False else 'n/a'}] {name}: {fig}")
+    return "\n".join(lines)
+
+
+def run_parts(parts=("loop", "lockstep", "plant"), quick: bool = False) -> dict:
+    """Run the named parts; ``quick`` runs each briefly (a smoke check of a few seconds)."""
+    res: dict = {}
+    if "loop" in parts:
+        res["loop"] = loop_part(seconds=3.0 if quick else 20.0)
+    if "lockstep" in parts:
+        res["lockstep"] = lockstep_part(sim_s=60.0 if quick else 600.0)
+    if "plant" in parts:
+        res.update(plant_part(0.5 if quick else 2.0))
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m firmware_py.bench_loop")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--quick", action="store_true", help="every part briefly (a few seconds each)")
+    ap.add_argument("--part", action="append", choices=("loop", "lockstep", "plant"),
+                    help="run only this part (repeatable)")
+    args = ap.parse_args(argv)
+    res = run_parts(tuple(args.part or ("loop", "lockstep", "plant")), quick=args.quick)
+    if args.json:
+        res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets(res)]
+        print(json.dumps(res, indent=1))
+    else:
+        print(format_table(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
