@@ -152,11 +152,8 @@ class GcsLink:
         # datagram links frame per datagram; byte streams (serial, TCP) parse across reads
         self._recv = self._recv_datagram if isinstance(self.conn, mavutil.mavudp) else self.conn.recv_msg
         # "anything to read?" costs one poll(0) instead of a failing recvfrom and a parser call
-        self._poller = None
-        fd = getattr(self.conn, "fd", None)
-        if isinstance(fd, int) and fd >= 0:
-            self._poller = select.poll()
-            self._poller.register(fd, select.POLLIN)
+        self._poller = select.poll()
+        self._poll_fd = None
         self._texts: collections.deque = collections.deque(maxlen=STATUSTEXT_QUEUE)
         self._text_id = 0
         self._gcs_seen = False
@@ -187,7 +184,7 @@ class GcsLink:
             raise LinkError("--gcs: empty connection string")
         try:
             conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
-                                              dialect="common", autoreconnect=False)
+                                              dialect="common", autoreconnect=False, retries=0)
         except Exception as e:      # socket, serial and parse errors all mean "cannot open this"
             raise LinkError(f"--gcs {url}: cannot open: {e}".splitlines()[0]) from None
         if not hasattr(conn, "mav") or not hasattr(conn, "write") or isinstance(conn, mavutil.mavlogfile):
@@ -195,6 +192,19 @@ class GcsLink:
         conn.robust_parsing = True
         conn.mav.robust_parsing = True
         return conn
+
+    def _readable(self) -> bool:
+        """True when the connection has bytes to read (or cannot be polled). Follows a changing fd (tcpin)."""
+        fd = self.conn.fd
+        if fd != self._poll_fd:
+            if self._poll_fd is not None:
+                self._poller.unregister(self._poll_fd)
+                self._poll_fd = None
+            if not isinstance(fd, int) or fd < 0:
+                return True
+            self._poller.register(fd, select.POLLIN)
+            self._poll_fd = fd
+        return bool(self._poller.poll(0))
 
     def _recv_datagram(self):
         """The next message of a datagram link: what is left of the last datagram first, then a new datagram.
@@ -276,8 +286,7 @@ class GcsLink:
         """
         self.vehicle_time_us = vehicle_time_us
         self.wall_s = wall_s
-        poller = self._poller
-        if poller is None or poller.poll(0) or self.mav.buf_len() > 0:
+        if self._readable() or self.mav.buf_len() > 0:
             recv = self._recv
             stats = self.stats
             for _ in range(MAX_RX_PER_UPDATE):

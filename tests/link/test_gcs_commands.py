@@ -314,3 +314,27 @@ def test_pymavlink_high_level_helpers_as_mavproxy_uses_them(bench):
     assert bench.expect("COMMAND_ACK", lambda m: m.command == CMD.MAV_CMD_COMPONENT_ARM_DISARM).result == 0
     _heartbeat(bench)
     assert g.motors_armed() and g.flightmode == "POSHOLD"
+
+
+def test_tcp_server_link_follows_the_accepted_connection():
+    """--gcs tcpin:...: the ground station connects later; the link polls the accepted socket, not the listener."""
+    from tests.conftest import free_udp_port
+    from pymavlink import mavutil
+    port = free_udp_port()          # a free UDP port number is almost always free for TCP as well
+    b = LinkBench(url=f"tcpin:127.0.0.1:{port}")
+    try:
+        b.step(5)                                   # nobody connected yet: nothing breaks
+        g = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190,
+                                       retries=0)
+        try:
+            g.mav.command_long_send(1, 1, CMD.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            for _ in range(200):
+                b.step()
+                m = g.recv_match(type="COMMAND_ACK", blocking=False)
+                if m is not None:
+                    break
+            assert m is not None and m.result == mavlink.MAV_RESULT_ACCEPTED and b.core.armed
+        finally:
+            g.close()
+    finally:
+        b.close()
