@@ -43,7 +43,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["HilConfig", "HilCounters", "HilServer", "LinkError", "open_link", "UdpLink", "SerialLink",
            "STATE_LOG_DTYPE", "read_state_log", "physics_substeps", "DEFAULT_LISTEN", "SYSTEM_ID",
-           "COMPONENT_ID"]
+           "COMPONENT_ID", "PEER_SILENCE_S"]
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:4560"
 SYSTEM_ID = 1                                   # the plant is part of vehicle 1 ...
@@ -51,6 +51,7 @@ COMPONENT_ID = mavlink.MAV_COMP_ID_PERIPHERAL   # ... as a peripheral (158): no 
 MAX_PHYSICS_DT_S = 0.010                        # issue 2: physics step <= 10 ms
 DEFAULT_PHYSICS_DT_S = 0.005                    # default sub-step: 4 x 5 ms at 50 Hz
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED     # 128
+PEER_SILENCE_S = 1.0                            # udpin: another sender may take over a peer silent this long
 _STOP_POLL_S = 0.05                             # longest blocking wait, so a stop request is seen promptly
 
 # MAVLink 2 framing (https://mavlink.io/en/guide/serialization.html)
@@ -357,6 +358,7 @@ class HilServer:
         self._reported_bad = 0
         self._cmd_wall = -math.inf       # real time: wall time of the latest command
         self._cmd_fresh = False
+        self._peer_heard = -math.inf     # udpin: wall time of the current peer's latest valid frame
         now = time.monotonic()
         self._next_timer = now           # heartbeat / STATUSTEXT / silence report, 1 Hz wall time
         self._offer_due = now            # lockstep: when state(t_k) is (re-)sent
@@ -569,6 +571,15 @@ class HilServer:
         due += 1.0
         return due if due > now else now + 1.0
 
+    def _set_peer(self, addr) -> None:
+        previous = self.link.peer
+        self.link.peer = addr
+        self._peer_heard = time.monotonic()
+        if previous is not None and not self.cfg.quiet:
+            print(f"sitl: peer is now {addr[0]}:{addr[1]} (was {previous[0]}:{previous[1]})", file=sys.stderr,
+                  flush=True)
+        self._heartbeat()
+
     def _heartbeat(self) -> None:
         self._mav.heartbeat_send(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                  mavlink.MAV_STATE_ACTIVE)
@@ -687,9 +698,12 @@ class HilServer:
                 c.crc += 1
                 i += total
                 continue
-            if link.peer is None and link.learns_peer:
-                link.peer = addr                  # udpin: the first valid MAVLink names the peer
-                self._heartbeat()
+            if link.learns_peer:
+                if addr == link.peer:
+                    self._peer_heard = time.monotonic()
+                elif link.peer is None or time.monotonic() - self._peer_heard > PEER_SILENCE_S:
+                    self._set_peer(addr)          # udpin: the first valid MAVLink names the peer, and a
+                                                  # new sender takes over a peer silent for a while
             if msg_id == _HIL_ID:
                 pl = self._pl
                 pl[0:_HIL_LEN] = self._pl_zero
@@ -701,7 +715,7 @@ class HilServer:
                 else:
                     ok = self._on_controls_lockstep(t_us, c0, c1, c2, c3, pl[_HIL_MODE_OFFSET])
                 if ok and link.learns_peer and addr != link.peer:
-                    link.peer = addr              # follow an autopilot that restarted on a new port
+                    self._set_peer(addr)          # an accepted reply: follow that autopilot at once
             elif msg_id == _HEARTBEAT_ID:
                 c.heartbeats += 1
             else:

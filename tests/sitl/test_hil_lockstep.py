@@ -175,18 +175,23 @@ def test_speedup_caps_the_pace(spawn, udp_port):
 
 
 def test_the_plant_follows_an_autopilot_that_restarts_on_a_new_port(spawn, udp_port):
+    """A restarted autopilot (new port) gets the awaited state once the old one is silent; a reply takes over at once."""
     proc = spawn(sitl_args(udp_port), name="sitl")
-    first, second = Autopilot(udp_port), Autopilot(udp_port)
+    first, second, third = Autopilot(udp_port), Autopilot(udp_port), Autopilot(udp_port)
     try:
         odo = first.fly(3, FORWARD)[-1]
-        first.close()
-        second.reply(odo.time_usec, FORWARD)            # the new autopilot answers the awaited state
-        nxt = second.recv_type("ODOMETRY", 5.0)
-        assert nxt is not None and nxt.time_usec == odo.time_usec + PERIOD_US
-        assert second.fly(3, FORWARD, odo=nxt)[-1].time_usec == odo.time_usec + 4 * PERIOD_US
+        first.close()                                   # the autopilot dies; a new one says hello
+        again = second.connect()                        # offered after PEER_SILENCE_S (1 s) of silence
+        assert again.time_usec == odo.time_usec == 3 * PERIOD_US
+        odo = second.fly(3, FORWARD, odo=again)[-1]
+        third.reply(odo.time_usec, FORWARD)             # an accepted reply moves the link immediately
+        nxt = third.recv_type("ODOMETRY", 5.0)
+        assert nxt is not None and nxt.time_usec == 7 * PERIOD_US
     finally:
         second.close()
-    proc.stop()
+        third.close()
+    assert " 7 steps, " in stop_and_summary(proc)
+    assert "sitl: peer is now 127.0.0.1:" in log_text(proc)
 
 
 def test_current_drifts_the_unpowered_vehicle(spawn, udp_port):
