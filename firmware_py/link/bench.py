@@ -1,7 +1,7 @@
 """Cost of the ground-station link inside the loop process: ``python -m firmware_py.link.bench [--json]``.
 
 - ``idle_update_us``: one ``GcsLink.update`` with nothing received and nothing due (the common case at the loop
-  rate), median of repeated batches
+  rate), median of 9 batches (``idle_update_us_min``: the fastest batch, what the code costs on an idle CPU)
 - ``update_50hz_us``: mean cost of an update at 50 Hz in vehicle time with the default telemetry (about 72
   messages per vehicle second); ``per_message_us`` the same per message sent
 - ``download_item_us``: answering one MISSION_REQUEST_INT of a 200-item mission
@@ -61,7 +61,7 @@ def run(n_idle: int = 20000, seconds: int = 60) -> dict:
             for _ in range(n_idle // 9):
                 link.update(t_us, wall)
             batches.append((time.perf_counter() - t0) / (n_idle // 9) * 1e6)
-        idle = statistics.median(batches)
+        idle, idle_min = statistics.median(batches), min(batches)
         mav = link.mav
         sent0 = mav.total_packets_sent
         steps = seconds * 50
@@ -86,7 +86,7 @@ def run(n_idle: int = 20000, seconds: int = 60) -> dict:
             mav.mission_item_int_send(255, 190, f["seq"], f["frame"], f["command"], 0, 1, f["param1"], f["param2"],
                                       f["param3"], f["param4"], f["x"], f["y"], f["z"], 0)
         dl = (time.perf_counter() - t0) / (len(fields) * 5) * 1e6
-        return {"idle_update_us": round(idle, 2), "update_50hz_us": round(busy / steps * 1e6, 1),
+        return {"idle_update_us": round(idle, 2), "idle_update_us_min": round(idle_min, 2), "update_50hz_us": round(busy / steps * 1e6, 1),
                 "messages_per_vehicle_s": round(sent / seconds, 1),
                 "per_message_us": round(busy / max(sent, 1) * 1e6, 1), "download_item_us": round(dl, 1)}
     finally:

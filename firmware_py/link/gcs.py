@@ -25,7 +25,9 @@ import collections
 import math
 import os
 import select
+import socket
 import sys
+import time
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
@@ -65,6 +67,8 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
 MAX_RX_PER_UPDATE = 64          # messages taken per update; the rest wait in the socket for the next one
+UDP_RCVBUF = 1 << 20            # bytes asked for the UDP receive buffer
+RX_BUDGET_S = 0.001             # and at most this long spent on them, so a flood cannot stall the loop
 MAX_STATUSTEXT_PER_UPDATE = 8
 STATUSTEXT_QUEUE = 64
 SERIAL_TX_BUFFER = 64 * 1024    # bytes held back when a serial device is full (then whole messages are dropped)
@@ -191,6 +195,11 @@ class GcsLink:
             raise LinkError(f"--gcs {url}: not a link (a log file?)")
         conn.robust_parsing = True
         conn.mav.robust_parsing = True
+        if isinstance(conn, mavutil.mavudp):
+            try:     # room for a burst (MAVProxy requests every mission item at once); capped by rmem_max
+                conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
+            except OSError:
+                pass
         return conn
 
     def _readable(self) -> bool:
@@ -289,7 +298,11 @@ class GcsLink:
         if self._readable() or self.mav.buf_len() > 0:
             recv = self._recv
             stats = self.stats
+            clock = time.perf_counter
+            end = clock() + RX_BUDGET_S
             for _ in range(MAX_RX_PER_UPDATE):
+                if clock() > end:                  # a flood: the rest waits for the next update
+                    break
                 try:
                     m = recv()
                 except Exception as e:     # a socket or serial error, or a parser corner case: drop, go on

@@ -338,3 +338,23 @@ def test_tcp_server_link_follows_the_accepted_connection():
             g.close()
     finally:
         b.close()
+
+
+def test_a_flood_is_taken_in_bounded_slices(bench):
+    """250 requests at once (what a default-sized UDP receive buffer holds): each update takes at most
+    MAX_RX_PER_UPDATE of them, and all are answered in the end."""
+    from firmware_py.link import gcs as gcs_mod
+    bench.flush()
+    for _ in range(250):
+        bench.gcs.mav.param_request_read_send(1, 1, b"WP_KU", -1)
+    before = bench.link.stats.rx_msgs
+    bench.link.update(bench.t_us, bench.wall_s)
+    taken = bench.link.stats.rx_msgs - before
+    assert 1 <= taken <= gcs_mod.MAX_RX_PER_UPDATE
+    got = 0
+    for _ in range(400):
+        bench.step()
+        got = len([m for m in bench.inbox if m.get_type() == "PARAM_VALUE"])
+        if got >= 250:
+            break
+    assert bench.link.stats.rx_msgs - before == 250 and got == 250
