@@ -134,8 +134,7 @@ def test_max_time_ends_the_run_with_a_summary(spawn, udp_port):
     try:
         odo = ap.connect()
         for _ in range(25):
-            ap.reply(odo.time_usec, FORWARD)
-            odo = ap.recv_type("ODOMETRY", 5.0)
+            odo = ap.step(odo, FORWARD)
         assert odo.time_usec == 500_000               # the final state is sent once
         assert proc.popen.wait(10) == 0               # and the plant ends on its own
     finally:
