@@ -23,7 +23,6 @@ at-rest parts are chosen.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sitl import paper, vehicle_file
-from sitl.linearize import compare_paper, format_comparison, linearize, tf
+from sitl.linearize import _Parser, compare_paper, format_comparison, linearize, tf
 from sitl.vehicle import DoubleHullAuv
 
 __all__ = ["Assumptions", "solve_surge", "solve_heading", "solve_depth", "to_parameters", "derive", "check",
@@ -266,13 +265,14 @@ NOTES = {
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.identify``: derive, print the check table, optionally write the vehicle file."""
-    ap = argparse.ArgumentParser(prog="python -m sitl.identify",
-                                 description="Derive the vehicle parameters from the paper's linear models.")
+    ap = _Parser(prog="python -m sitl.identify",
+                 description="Derive the vehicle parameters from the paper's linear models.")
     ap.add_argument("--write", nargs="?", const=str(vehicle_file.default_path()), default=None, metavar="PATH",
                     help="write the vehicle file (default: the packaged sitl/vehicles/double_hull.toml)")
     ap.add_argument("--check", action="store_true",
                     help="check the packaged vehicle file instead (exit 1 if a printed number is off)")
-    ap.add_argument("--digits", type=int, default=6, help="significant digits of the derived entries")
+    ap.add_argument("--digits", type=int, default=6, choices=range(4, 17), metavar="{4..16}",
+                    help="significant digits of the derived entries (default 6)")
     args = ap.parse_args(argv)
     if args.check:
         rows = check(vehicle_file.read())
@@ -288,7 +288,11 @@ def main(argv: list[str] | None = None) -> int:
         if not ok:
             print("python -m sitl.identify: not writing: the derived set does not reproduce the paper", file=sys.stderr)
             return 1
-        Path(args.write).write_text(vehicle_file.dumps(params, HEADER, NOTES), encoding="utf-8")
+        try:
+            Path(args.write).write_text(vehicle_file.dumps(params, HEADER, NOTES), encoding="utf-8")
+        except OSError as e:
+            print(f"python -m sitl.identify: error: cannot write {args.write}: {e.strerror or e}", file=sys.stderr)
+            return 2
         print(f"wrote {args.write}")
     return 0 if ok else 1
 
