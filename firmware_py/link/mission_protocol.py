@@ -228,11 +228,7 @@ class MissionProtocol:
         if not self._is_plain_mission(m):
             self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
             return
-        up = self.upload
-        if up is not None and (up.sysid, up.compid) == (sysid, compid):
-            # a request from the uploader itself makes no sense mid-upload; ignore it (counted)
-            self.link.stats.rx_unexpected += 1
-            return
+        # downloads are stateless: any request is served from the active mission, even during an upload
         if not 0 <= m.seq < self.store.count:
             self._ack(sysid, compid, mavlink.MAV_MISSION_INVALID_SEQUENCE)
             return

@@ -372,3 +372,13 @@ def test_qgc_wpl_file_uploaded_the_mavproxy_way(bench, tmp_path):
     assert m.type == mavlink.MAV_MISSION_ACCEPTED
     assert wpl.wp(1).get_type() == "MISSION_ITEM"
     assert_table1_in_core(bench, tol=0.45)     # float32 latitude: steps of 3.8e-6 deg = 0.42 m at 38 deg
+
+
+def test_a_download_during_an_upload_serves_the_active_mission(bench):
+    assert bench.upload(table1_global()) == mavlink.MAV_MISSION_ACCEPTED
+    bench.gcs.mav.mission_count_send(1, 1, 3, 0)                 # a new upload starts ...
+    bench.expect("MISSION_REQUEST_INT", lambda m: m.seq == 0)
+    bench.gcs.mav.mission_request_int_send(1, 1, 4, 0)           # ... and the old mission is still the one served
+    m = bench.expect("MISSION_ITEM_INT")
+    assert (m.seq, m.x, m.z) == (4, table1_global()[4]["x"], 0.0)
+    assert bench.link.missions.upload is not None and len(core_points(bench)) == 4
