@@ -35,14 +35,16 @@ class RawPeer:
         self.hello = mavlink.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3).pack(mav)
         self.heartbeat_seen = False
 
-    def next_state(self) -> int:
-        """Receive until an ODOMETRY frame arrives; returns its time_usec (notes HEARTBEATs)."""
+    def next_state(self, after_us: int = -1) -> int:
+        """Receive until ODOMETRY stamped after ``after_us`` arrives (re-offers skipped); notes HEARTBEATs."""
         while True:
             n = self.sock.recv_into(self.rx)
             msg_id = self.rx[7] | (self.rx[8] << 8) | (self.rx[9] << 16)
             if n >= 20 and msg_id == _ODOMETRY:
-                return self.stamp.unpack_from(self.rx, 10)[0]
-            if msg_id == _HEARTBEAT:
+                t_us = self.stamp.unpack_from(self.rx, 10)[0]
+                if t_us > after_us:
+                    return t_us
+            elif msg_id == _HEARTBEAT:
                 self.heartbeat_seen = True
 
     def answer(self, t_us: int) -> None:
@@ -79,7 +81,7 @@ def test_lockstep_exchange_allocates_nothing(udp_port):
         def exchange(t):
             peer.answer(t)
             server.poll(1.0)                      # reply in -> RK4 over the period -> next state out
-            return peer.next_state()
+            return peer.next_state(t)
 
         for _ in range(100):                      # warm-up (caches, first-use allocations)
             t_us = exchange(t_us)
