@@ -89,6 +89,25 @@ class Framer:
         self.buf[self.fill:self.fill + n] = data
         self.fill += n
 
+    def recv_from(self, sock, learn: bool = False):
+        """One datagram from a non-blocking socket straight into the buffer (no bytes object per datagram).
+
+        Returns the byte count (0: nothing waiting), or with ``learn`` the pair (count, sender address).
+        """
+        self._compact()
+        if self._cap - self.fill < 2048:          # no room for a datagram of frames: what is pending is junk
+            self.garbage += 1
+            self.fill = 0
+        try:
+            if learn:
+                n, addr = sock.recvfrom_into(self._view[self.fill:])
+            else:
+                n, addr = sock.recv_into(self._view[self.fill:]), None
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return (0, None) if learn else 0
+        self.fill += n
+        return (n, addr) if learn else n
+
     def discard_partial(self) -> None:
         """Datagram transports: a frame cut short at the end of a datagram is junk, not the start of the next."""
         if self._i < self.fill:

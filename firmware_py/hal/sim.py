@@ -92,6 +92,9 @@ class SimLink:
         self.conn = open_connection(url, sysid, compid, "--sim")
         self.mav = self.conn.mav
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
+        self._sock = self.conn.port if self._datagrams else None
+        self._udp_server = self._datagrams and bool(self.conn.udp_server)
+        self._peer = None
         fd = getattr(self.conn, "fd", None)
         self._poller = None
         if fd is not None:
@@ -127,18 +130,31 @@ class SimLink:
     def _read_all(self) -> int:
         conn = self.conn
         framer = self.framer
+        sock = self._sock
         new = 0
         while True:
-            try:
-                data = conn.recv(4096)
-            except OSError:               # e.g. ECONNRESET on a serial device that went away
-                data = b""
-            if not data:
-                return new
+            if sock is not None:          # UDP: straight into the framer's buffer
+                if self._udp_server:
+                    n, addr = framer.recv_from(sock, True)
+                    if n and addr != self._peer:
+                        self._peer = addr              # udpin: pymavlink writes to every client it knows
+                        conn.clients.add(addr)
+                        conn.clients_last_alive[addr] = time.time()
+                else:
+                    n = framer.recv_from(sock)
+                if not n:
+                    return new
+            else:                         # serial, TCP: through pymavlink's reader
+                try:
+                    data = conn.recv(4096)
+                except OSError:           # e.g. ECONNRESET on a serial device that went away
+                    data = b""
+                if not data:
+                    return new
+                if isinstance(data, str):
+                    data = data.encode("latin-1")
+                framer.feed(data)
             self._rx_pc = time.perf_counter()
-            if isinstance(data, str):
-                data = data.encode("latin-1")
-            framer.feed(data)
             wall_s = self.wall()
             while True:
                 msg_id = framer.next()

@@ -178,3 +178,24 @@ def test_disarmed_sends_zero_without_the_armed_bit(rig):
     reply = exchange(plant, link, 0)
     assert reply.controls[:4] == [0.0] * 4
     assert not reply.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_udpin_learns_the_plant_from_its_first_state():
+    from tests.conftest import free_udp_port
+    port = free_udp_port()
+    core = make_core()
+    health = Health()
+    link = SimLink(f"udpin:127.0.0.1:{port}", core, health, Perf(50.0), notify=lambda s, t: None)
+    link.on_tick = lambda t, dt, w: link.send_actuators()
+    plant = ScriptedPlant()
+    plant.peer = ("127.0.0.1", port)
+    try:
+        for k in range(3):
+            plant.odometry(k * 20_000)
+            assert link.poll(2.0) == 1
+            reply = plant.recv()
+            assert reply is not None and reply.time_usec == k * 20_000
+        assert health.plant_rx == 3
+    finally:
+        link.close()
+        plant.close()
