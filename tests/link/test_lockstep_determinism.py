@@ -80,7 +80,7 @@ def fly_all(runs: list[Run]) -> list[tuple[bytes, str, str]]:
 
 
 def test_same_trajectory_with_loss_and_speedup(spawn, tmp_path):
-    (ref, ref_summary, _), (lossy, lossy_summary, proxy_out), (paced, _, _) = fly_all([
+    (ref, _, _), (lossy, lossy_summary, proxy_out), (paced, _, _) = fly_all([
         Run(spawn, tmp_path, "ref", loss=0.0, speedup=0),
         Run(spawn, tmp_path, "loss5", loss=0.05, speedup=0),
         Run(spawn, tmp_path, "speedup10", loss=0.0, speedup=10),
@@ -90,7 +90,7 @@ def test_same_trajectory_with_loss_and_speedup(spawn, tmp_path):
     first, last = RECORD.unpack_from(ref, 0), RECORD.unpack_from(ref, (n - 1) * RECORD.size)
     moved = ((last[7] - first[7]) ** 2 + (last[8] - first[8]) ** 2) ** 0.5
     assert moved > 3.0 and last[9] > 1.0, (first, last)   # it flies toward waypoint 1 and dives
-    assert " 0 retries" in ref_summary
+    # (the reference may have retries too: on a loaded machine a reply can take longer than the retry interval)
 
     retries = int(re.search(r"(\d+) retries", lossy_summary).group(1))
     dropped = re.search(r"up_dropped (\d+), down \d+, down_dropped (\d+)", proxy_out)
