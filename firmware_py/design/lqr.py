@@ -20,7 +20,7 @@ import numpy as np
 from .models import DesignModels, StateSpace, lateral_model, longitudinal_model
 from .pid import DesignError
 
-__all__ = ["LqrSpec", "LqrDesign", "LQR_SPECS", "bryson", "design_lqr", "design_all", "evaluate_lqr"]
+__all__ = ["LqrSpec", "LqrDesign", "LQR_SPECS", "bryson", "design_lqr", "design_all", "evaluate_lqr", "check"]
 
 _ZERO_REL = 1e-9      # |K_ij| below this fraction of max |K| is solver round-off
 

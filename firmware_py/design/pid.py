@@ -23,7 +23,8 @@ import numpy as np
 from .models import DesignModels, Tf
 
 __all__ = ["LoopSpec", "Margins", "PidDesign", "PID_SPECS", "PAPER_PHASE_MARGIN_DEG", "LOOPS", "place",
-           "controller_tf", "loop_margins", "max_sensitivity", "design_pid", "evaluate_pid", "DesignError"]
+           "controller_tf", "loop_margins", "max_sensitivity", "check", "design_pid", "evaluate_pid", "DesignError",
+           "MS_MAX", "GM_MIN_DB"]
 
 LOOPS = ("speed", "heading", "depth", "pitch")
 
