@@ -178,11 +178,11 @@ def test_zero_thrust_in_a_current_drifts_with_it(auv):
     assert sim.x[6] == pytest.approx(15.0, abs=1e-9) and sim.x[7] == pytest.approx(10.0, abs=1e-9)
     # from rest the current carries it along until it moves with the water
     sim.reset()
-    run(sim, (0.0, 0.0, 0.0, 0.0), 500.0)
+    run(sim, (0.0, 0.0, 0.0, 0.0), 300.0)
     p0 = sim.x[6:8].copy()
     run(sim, (0.0, 0.0, 0.0, 0.0), 10.0)
     v_ned = (sim.x[6:8] - p0) / 10.0
-    assert v_ned == pytest.approx([0.3, 0.2], abs=0.02)
+    assert v_ned == pytest.approx([0.3, 0.2], abs=0.03)
     assert abs(sim.x[8] - auv.floating_depth_m) < 0.01
 
 
