@@ -32,7 +32,9 @@ import time
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
+from firmware_py.link.fastpack import FastSender
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
@@ -148,6 +150,7 @@ class GcsLink:
             raise LinkError(f"home: {e}") from None
         self.conn = self._open(url)
         self.mav = self.conn.mav
+        self.fast = FastSender(self.conn)        # framing for the periodic streams (same seq and ids as mav)
         self._serial_fd = -1
         self._tx_pending = bytearray()
         if isinstance(self.conn, mavutil.mavserial):
@@ -428,7 +431,7 @@ class GcsLink:
         else:
             status = mavlink.MAV_STATE_STANDBY
         autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.ardupilot else mavlink.MAV_AUTOPILOT_GENERIC
-        self.mav.heartbeat_send(mavlink.MAV_TYPE_SUBMARINE, autopilot, base, int(core.mode), status)
+        self.fast.send(fp.HEARTBEAT, mavlink.MAV_TYPE_SUBMARINE, autopilot, base, int(core.mode), status, 3)
 
     def send_autopilot_version(self, now_us: int = 0) -> None:
         self.mav.autopilot_version_send(CAPABILITIES, _SWVER, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)

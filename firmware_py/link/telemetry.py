@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py import geo
+from firmware_py.link import fastpack as fp
 
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink
@@ -71,6 +72,8 @@ _CONTROL = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS
             | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL)
 _MOTORS = mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 _U32 = 0xFFFFFFFF
+_ZERO12 = (0,) * 12      # SERVO_OUTPUT_RAW servo5..16: unused outputs
+_ZERO28 = [0.0] * 28     # ACTUATOR_OUTPUT_STATUS actuator[4..31]
 
 
 def ned_velocity(phi: float, theta: float, psi: float, u: float, v: float, w: float) -> tuple[float, float, float]:
@@ -242,43 +245,43 @@ class Telemetry:
         control_enabled = _CONTROL if core.armed else 0
         motors_ok = 0 if core.fault else _MOTORS
         load = link.perf.load if link.perf is not None else 0.0
-        link.mav.sys_status_send(
-            _SENSORS | _CONTROL | _MOTORS, _SENSORS | control_enabled | _MOTORS,
+        link.fast.send(
+            fp.SYS_STATUS, _SENSORS | _CONTROL | _MOTORS, _SENSORS | control_enabled | _MOTORS,
             sensors_ok | _CONTROL | motors_ok,
             _u16(load * 1000.0),            # 0.1 %
             65535, -1, -1,                  # no battery model: voltage unknown, current and remaining unknown
             _u16(link.conn.packet_loss() * 100.0),   # drop rate of what the ground station sent, 0.01 %
             _u16(link.stats.rx_bad),
             _u16(link.stats.rx_unexpected), _u16(health.plant_bad), _u16(health.plant_timeouts),
-            _u16(link.stats.tx_dropped))
+            _u16(link.stats.tx_dropped), 0, 0, 0)
 
     def send_system_time(self, now_us: int) -> None:
-        self.link.mav.system_time_send(int(time.time() * 1e6), (now_us // 1000) & _U32)
+        self.link.fast.send(fp.SYSTEM_TIME, int(time.time() * 1e6), (now_us // 1000) & _U32)
 
     def send_attitude(self, now_us: int) -> None:
         st = self.core.state
-        self.link.mav.attitude_send((now_us // 1000) & _U32, st.phi, st.theta, st.psi, st.p, st.q, st.r)
+        self.link.fast.send(fp.ATTITUDE, (now_us // 1000) & _U32, st.phi, st.theta, st.psi, st.p, st.q, st.r)
 
     def send_local_position(self, now_us: int) -> None:
         st = self.core.state
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
-        self.link.mav.local_position_ned_send((now_us // 1000) & _U32, st.x, st.y, st.z, vn, ve, vd)
+        self.link.fast.send(fp.LOCAL_POSITION_NED, (now_us // 1000) & _U32, st.x, st.y, st.z, vn, ve, vd)
 
     def send_global_position(self, now_us: int) -> None:
         st, link = self.core.state, self.link
         lat, lon = geo.global_from_ned(st.x, st.y, link.home_lat_deg, link.home_lon_deg)
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
         alt_mm = _i32(-st.z * 1000.0)     # home at the surface at AMSL 0: AMSL and relative altitude agree
-        link.mav.global_position_int_send((now_us // 1000) & _U32, _i32(lat * 1e7), _i32(lon * 1e7), alt_mm, alt_mm,
-                                          _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
-                                          _u16(_deg360(st.psi) * 100.0) % 36000)
+        link.fast.send(fp.GLOBAL_POSITION_INT, (now_us // 1000) & _U32, _i32(lat * 1e7), _i32(lon * 1e7),
+                       alt_mm, alt_mm, _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
+                       _u16(_deg360(st.psi) * 100.0) % 36000)
 
     def send_vfr_hud(self, now_us: int) -> None:
         st, out = self.core.state, self.core.out
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
         throttle = 50.0 * (abs(out.command.item(0)) + abs(out.command.item(1)))   # mean horizontal command, %
-        self.link.mav.vfr_hud_send(st.u, math.hypot(vn, ve), _i16(_deg360(st.psi)) % 360, _u16(throttle),
-                                   -st.z, -vd)
+        self.link.fast.send(fp.VFR_HUD, st.u, math.hypot(vn, ve), _i16(_deg360(st.psi)) % 360, _u16(throttle),
+                            -st.z, -vd)
 
     def send_nav_controller(self, now_us: int) -> None:
         core, link = self.core, self.link
@@ -288,20 +291,21 @@ class Telemetry:
         if 0 <= seq < link.missions.store.count - 1:
             it = link.missions.store.item(seq + 1)
             target_bearing = math.degrees(math.atan2(it.east_m - st.y, it.north_m - st.x))
-        link.mav.nav_controller_output_send(
-            0.0, math.degrees(sp.theta_r), _i16(math.degrees(sp.psi_r)), _i16(target_bearing),
+        link.fast.send(
+            fp.NAV_CONTROLLER_OUTPUT, 0.0, math.degrees(sp.theta_r), _i16(math.degrees(sp.psi_r)), _i16(target_bearing),
             _u16(sp.dist_m), st.z - sp.z_r,    # alt_error = altitude target - altitude = z - z_r (depth error)
             sp.u_d - st.u, sp.xtrack_m)
 
     def send_servo_output(self, now_us: int) -> None:
         c = self.core.out.command
-        self.link.mav.servo_output_raw_send(now_us & _U32, 0, pwm_from_command(c.item(0)), pwm_from_command(c.item(1)),
-                                            pwm_from_command(c.item(2)), pwm_from_command(c.item(3)), 0, 0, 0, 0)
+        self.link.fast.send(fp.SERVO_OUTPUT_RAW, now_us & _U32, 0, pwm_from_command(c.item(0)),
+                            pwm_from_command(c.item(1)), pwm_from_command(c.item(2)), pwm_from_command(c.item(3)),
+                            *_ZERO12)
 
     def send_actuator_output(self, now_us: int) -> None:
         t = self.core.out.thrust_n
-        values = [t.item(0), t.item(1), t.item(2), t.item(3)] + [0.0] * 28
-        self.link.mav.actuator_output_status_send(now_us, 0b1111, values)
+        values = [t.item(0), t.item(1), t.item(2), t.item(3)] + _ZERO28
+        self.link.fast.send(fp.ACTUATOR_OUTPUT_STATUS, now_us, 0b1111, values)
 
     def send_home_position(self, now_us: int) -> None:
         link = self.link
@@ -315,4 +319,4 @@ class Telemetry:
         ms = (now_us // 1000) & _U32
         for name, attr in PERF_NAMES:
             v = getattr(perf, attr)
-            self.link.mav.named_value_float_send(ms, name.encode(), float(v))
+            self.link.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(v))

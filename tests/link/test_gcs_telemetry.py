@@ -260,3 +260,41 @@ def test_non_gcs_heartbeats_do_not_count(bench):
         bench.gcs.mav.heartbeat_send(MSG.MAV_TYPE_ONBOARD_CONTROLLER, MSG.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         bench.step(dwall_s=0.05)
     assert not bench.health.gcs_ok and bench.core.mode == 16
+
+
+@pytest.mark.parametrize("cls, fields", [
+    ("ATTITUDE", (1234, 0.1, -0.2, 3.0, 0.01, 0.02, 0.0)),
+    ("LOCAL_POSITION_NED", (99, 1.5, -2.5, 3000.0, 0.0, 0.0, 0.0)),
+    ("GLOBAL_POSITION_INT", (1, 384000000, -93000000, -4500, -4500, 10, -3, 2, 18000)),
+    ("VFR_HUD", (0.8, 0.8, 359, 100, -10.0, 0.0)),
+    ("NAV_CONTROLLER_OUTPUT", (0.0, -20.0, -180, 179, 65535, -1.5, 0.25, 0.0)),
+    ("SERVO_OUTPUT_RAW", (5, 0, 1500, 1600, 1100, 1900) + (0,) * 12),
+    ("ACTUATOR_OUTPUT_STATUS", (2 ** 40, 15, [120.0, -85.0, 0.0, 0.0] + [0.0] * 28)),
+    ("NAMED_VALUE_FLOAT", (55, b"LOOP_HZ", 49.5)),
+    ("NAMED_VALUE_FLOAT", (55, b"WAKE_P99XX", 0.0)),
+    ("SYS_STATUS", (1, 2, 3, 250, 65535, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
+    ("SYSTEM_TIME", (1700000000000000, 2 ** 32 - 1)),
+    ("HEARTBEAT", (12, 3, 129, 16, 4, 3)),
+])
+def test_fast_framing_is_byte_identical_to_pymavlink(cls, fields):
+    from firmware_py.link import fastpack as fp
+    frames = []
+
+    class Sink:
+        def write(self, buf):
+            frames.append(bytes(buf))
+
+    sink = Sink()
+    sink.mav = MSG.MAVLink(sink, srcSystem=1, srcComponent=1)
+    fast = fp.FastSender(sink)
+    klass = getattr(fp, cls)
+    for seq in (0, 255):
+        sink.mav.seq = seq
+        fast.send(klass, *fields)
+        sink.mav.seq = seq
+        getattr(sink.mav, cls.lower() + "_send")(*fields)
+        assert frames[-2] == frames[-1]
+        assert sink.mav.seq == (seq + 1) % 256
+    # and pymavlink decodes it
+    m = MSG.MAVLink(None).parse_char(frames[-2])
+    assert m is not None and m.get_type() == cls
