@@ -1,6 +1,7 @@
 """Benchmark of the SITL plant: ``python -m sitl.bench [--seconds S]`` prints one JSON object.
 
 - ``rk4_steps_per_s``: fixed RK4 steps of the model per second, single-threaded (4 derivative evaluations each)
+- ``rk4_steps_per_cpu_s``: the same per second of this process's CPU time (less sensitive to other load)
 - ``derivatives_per_s``: ``DoubleHullAuv.derivatives`` calls per second through the public ndarray interface
 - ``lockstep_exchanges_per_s``: ODOMETRY -> HIL_ACTUATOR_CONTROLS round trips per second between
   ``python -m sitl`` and a minimal pymavlink peer (``sitl.hil_bench``); null when that module is absent
@@ -23,8 +24,9 @@ from sitl.vehicle import load_vehicle
 __all__ = ["rk4_steps_per_s", "derivatives_per_s", "main"]
 
 
-def rk4_steps_per_s(seconds: float = 2.0, dt_s: float = 0.005) -> float:
-    """RK4 steps per second of wall time, a turning dive at speed (every model term active)."""
+def rk4_steps_per_s(seconds: float = 2.0, dt_s: float = 0.005, cpu: bool = False) -> float:
+    """RK4 steps per second of wall time (``cpu``: of process CPU time), a turning dive in a current (every
+    model term active)."""
     auv = load_vehicle()
     auv.current_ned = (0.2, -0.1, 0.0)
     sim = Rk4(auv, dt_s=dt_s)
@@ -32,14 +34,15 @@ def rk4_steps_per_s(seconds: float = 2.0, dt_s: float = 0.005) -> float:
     step = sim.step
     for _ in range(200):
         step(thrust)
+    clock = time.process_time if cpu else time.perf_counter
     n, batch = 0, 2000
-    t0 = time.perf_counter()
+    t0 = clock()
     end = t0 + seconds
     while True:
         for _ in range(batch):
             step(thrust)
         n += batch
-        t = time.perf_counter()
+        t = clock()
         if t >= end:
             return n / (t - t0)
 
@@ -83,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=_seconds, default=3.0, help="wall time per figure, s (default 3)")
     args = ap.parse_args(argv)
     out: dict = {"rk4_steps_per_s": round(rk4_steps_per_s(args.seconds), 1),
+                 "rk4_steps_per_cpu_s": round(rk4_steps_per_s(min(args.seconds, 1.0), cpu=True), 1),
                  "derivatives_per_s": round(derivatives_per_s(min(args.seconds, 1.0)), 1)}
     try:
         from sitl.hil_bench import lockstep_exchanges_per_s
