@@ -130,6 +130,7 @@ class VehicleClient:
         self.vehicle_time_ms = 0                     # latest vehicle-time stamp seen (time_boot_ms)
         self.last_rx_wall = 0.0
         self.bad_frames = 0
+        self.hooks: list = []                        # fn(msg) for every message from the vehicle, in order
         self.armed = False
         self.custom_mode = -1
         self.system_status = 0
@@ -216,6 +217,8 @@ class VehicleClient:
             self.statustexts.append((self.vehicle_time_ms, msg.severity, msg.text))
             if self.on_statustext is not None:
                 self.on_statustext(msg.severity, msg.text)
+        for hook in self.hooks:
+            hook(msg)
 
     @property
     def vehicle_time_s(self) -> float:

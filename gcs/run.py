@@ -1,5 +1,6 @@
-"""Fly a mission and follow it to the end: upload, arm, AUTO, start, then watch until the last waypoint is
-accepted and the vehicle has station-kept for the requested time (vehicle time).
+"""Fly a mission and follow it to the end: upload, arm, MISSION_START (which enters AUTO; AUTO is set if it
+did not), then watch until the last waypoint is accepted and the vehicle has station-kept for the requested
+time (vehicle time).
 
 - ``fly_mission(client, mission, ...) -> RunResult``: never raises for a failed flight; ``RunResult.ok`` and a
   one-line ``reason`` tell what happened (link lost, vehicle disarmed or left AUTO, failsafe, timeout, a
@@ -92,7 +93,7 @@ class Progress:
 def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False, station_keep_s: float = 60.0,
                 timeout_s: float | None = None, link_timeout_s: float = 5.0, progress: Progress | None = None,
                 check=None, home: Home | None = None, position_rate_hz: float | None = 0.0) -> RunResult:
-    """Upload ``mission``, arm, AUTO, MISSION_START, follow to completion plus ``station_keep_s``.
+    """Upload ``mission``, arm, MISSION_START (AUTO), follow to completion plus ``station_keep_s``.
 
     ``timeout_s`` is in vehicle time from the start (default: the path length flown at an average 0.2 m/s, at
     least 120 s, plus the station keeping). ``check()`` is called between messages and may return a failure
@@ -104,6 +105,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
     progress = progress or Progress(quiet=True)
     n = len(mission.items)
     res = RunResult(ok=False, reason="", n_waypoints=n)
+    tracker = None
     try:
         home = home or client.get_home()
         wire = mission if local else mission.to_global(home)
@@ -115,27 +117,25 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         client.upload_mission(wire, home)
         progress.event(f"uploaded {n} waypoints ({'MAV_FRAME_LOCAL_NED' if local else 'global'}) about home "
                        f"{home.lat_deg:.6f},{home.lon_deg:.6f}")
+        # Arm in the idle mode (zero thrust, at rest), then MISSION_START, which puts the vehicle in AUTO at one
+        # control tick (ArduPilot semantics): the mission clock starts exactly when the vehicle starts to move.
+        # Setting AUTO first would start the mission a ground-station round trip before MISSION_START, a
+        # vehicle-time gap that grows with the lockstep speed-up.
         client.arm(True)
-        client.set_mode("AUTO")
+        tracker = _Tracker(n, res, progress, points, station_keep_s)
+        client.hooks.append(tracker)     # sees every message, also those consumed inside the waits below
         client.start_mission()
-    except LinkError as e:
-        res.reason = str(e)
-        return res
-    progress.event(f"mission started at vehicle time {client.vehicle_time_s:.1f} s")
-    # Events carry no timestamp: like gcs.summary, date them by the next position sample (the tick they
-    # happened at, with positions streamed at the loop rate).
-    pending: list = ["start"]
-    if timeout_s is None:
-        length, prev = 0.0, (0.0, 0.0, 0.0)
-        for p in points:
-            length += math.dist(prev, p)
-            prev = p
-        timeout_s = max(120.0, length / 0.2) + station_keep_s
-    reached_seqs: set[int] = set()
-    current = 1
-    pos = None
-    thrusts = (0.0, 0.0, 0.0, 0.0)
-    try:
+        hb = client.wait("HEARTBEAT", 5.0, "vehicle heartbeat after MISSION_START",
+                         cond=lambda m: m.type != mavlink.MAV_TYPE_GCS)
+        if hb.custom_mode != 3:
+            client.set_mode("AUTO")
+        progress.event(f"mission started at vehicle time {client.vehicle_time_s:.1f} s")
+        if timeout_s is None:
+            length, prev = 0.0, (0.0, 0.0, 0.0)
+            for p in points:
+                length += math.dist(prev, p)
+                prev = p
+            timeout_s = max(120.0, length / 0.2) + station_keep_s
         while True:
             if check is not None:
                 why = check()
@@ -152,46 +152,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
             if msg.get_srcSystem() != client.target_system:
                 continue
             t = msg.get_type()
-            if t == "MISSION_ITEM_REACHED":
-                seq = msg.seq
-                if 1 <= seq <= n and seq not in reached_seqs:
-                    reached_seqs.add(seq)
-                    pending.append(seq)
-                    current = min(seq + 1, n)
-            elif t == "MISSION_CURRENT":
-                if 1 <= msg.seq <= n and not reached_seqs >= set(range(1, n + 1)):
-                    current = max(current, msg.seq)
-            elif t == "LOCAL_POSITION_NED":
-                pos = (msg.x, msg.y, msg.z)
-                t_pos = msg.time_boot_ms / 1000.0
-                for ev in pending:
-                    if ev == "start":
-                        res.start_s = t_pos
-                        continue
-                    res.reached.append((ev, t_pos))
-                    progress.event(f"waypoint {ev}/{n} reached at t={t_pos - res.start_s:.1f} s "
-                                   f"(distance {_planar(pos, points[ev - 1]):.2f} m)")
-                    if ev == n:
-                        res.complete_s = t_pos
-                        progress.event(f"mission complete in {res.mission_time_s:.1f} s; station keeping "
-                                       f"{station_keep_s:g} s")
-                pending.clear()
-                if res.start_s != res.start_s:
-                    continue
-                speed = math.sqrt(msg.vx * msg.vx + msg.vy * msg.vy + msg.vz * msg.vz)
-                done = len(reached_seqs)
-                tgt = points[current - 1]
-                dist = _planar(pos, tgt)
-                if res.complete_s == res.complete_s:     # station keeping
-                    phase = f"station keeping {now_s - res.complete_s:4.0f}/{station_keep_s:g} s"
-                    frac = 1.0
-                else:
-                    phase = "AUTO"
-                    frac = min(done / n, 1.0)
-                progress.update(now_s - res.start_s, current, n, dist, msg.z, speed, thrusts, phase, frac)
-            elif t == "ACTUATOR_OUTPUT_STATUS":
-                thrusts = tuple(msg.actuator[:4])
-            elif t == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
+            if t == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
                 if not client.armed:
                     res.reason = "vehicle disarmed during the mission" + _why(client)
                     return res
@@ -207,14 +168,77 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
                               f"station keeping {now_s - res.complete_s:.1f} s")
                 return res
             if res.start_s == res.start_s and now_s - res.start_s > timeout_s:
-                res.reason = (f"timeout: waypoint {current}/{n} not reached after {timeout_s:.0f} s of vehicle time"
-                              if res.complete_s != res.complete_s else "timeout during station keeping")
+                res.reason = (f"timeout: waypoint {tracker.current}/{n} not reached after {timeout_s:.0f} s of "
+                              "vehicle time" if res.complete_s != res.complete_s else "timeout during station keeping")
                 return res
     except LinkError as e:
         res.reason = str(e)
         return res
     finally:
+        if tracker is not None and tracker in client.hooks:
+            client.hooks.remove(tracker)
         progress.close()
+
+
+class _Tracker:
+    """Dates the mission's events and drives the progress display, from every message the client receives.
+
+    Events carry no timestamp: like gcs.summary, an event (MISSION_START's accepted COMMAND_ACK, a
+    MISSION_ITEM_REACHED) is dated by the next LOCAL_POSITION_NED sample, which, with positions streamed at the
+    loop rate, is the control tick it happened at.
+    """
+
+    def __init__(self, n: int, res: RunResult, progress: Progress, points, station_keep_s: float):
+        self.n, self.res, self.progress, self.points = n, res, progress, points
+        self.station_keep_s = station_keep_s
+        self.pending: list = []
+        self.reached: set[int] = set()
+        self.current = 1
+        self.thrusts = (0.0, 0.0, 0.0, 0.0)
+        self.started = False
+
+    def __call__(self, msg) -> None:
+        t = msg.get_type()
+        res, n = self.res, self.n
+        if t == "COMMAND_ACK":
+            if msg.command == mavlink.MAV_CMD_MISSION_START and msg.result == 0 and not self.started:
+                self.started = True
+                self.pending.append("start")
+        elif t == "MISSION_ITEM_REACHED":
+            if self.started and 1 <= msg.seq <= n and msg.seq not in self.reached:
+                self.reached.add(msg.seq)
+                self.pending.append(msg.seq)
+                self.current = min(msg.seq + 1, n)
+        elif t == "MISSION_CURRENT":
+            if self.started and 1 <= msg.seq <= n and len(self.reached) < n:
+                self.current = max(self.current, msg.seq)
+        elif t == "ACTUATOR_OUTPUT_STATUS":
+            self.thrusts = tuple(msg.actuator[:4])
+        elif t == "LOCAL_POSITION_NED":
+            pos = (msg.x, msg.y, msg.z)
+            t_s = msg.time_boot_ms / 1000.0
+            for ev in self.pending:
+                if ev == "start":
+                    res.start_s = t_s
+                    continue
+                res.reached.append((ev, t_s))
+                self.progress.event(f"waypoint {ev}/{n} reached at t={t_s - res.start_s:.1f} s "
+                                    f"(distance {_planar(pos, self.points[ev - 1]):.2f} m)")
+                if ev == n:
+                    res.complete_s = t_s
+                    self.progress.event(f"mission complete in {res.mission_time_s:.1f} s; station keeping "
+                                        f"{self.station_keep_s:g} s")
+            self.pending.clear()
+            if res.start_s != res.start_s:
+                return
+            speed = math.sqrt(msg.vx * msg.vx + msg.vy * msg.vy + msg.vz * msg.vz)
+            dist = _planar(pos, self.points[self.current - 1])
+            if res.complete_s == res.complete_s:
+                phase = f"station keeping {t_s - res.complete_s:4.0f}/{self.station_keep_s:g} s"
+                frac = 1.0
+            else:
+                phase, frac = "AUTO", min(len(self.reached) / n, 1.0)
+            self.progress.update(t_s - res.start_s, self.current, n, dist, msg.z, speed, self.thrusts, phase, frac)
 
 
 def _stream_positions(client: VehicleClient, rate_hz: float) -> None:
