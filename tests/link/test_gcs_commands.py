@@ -358,3 +358,35 @@ def test_a_flood_is_taken_in_bounded_slices(bench):
         if got >= 250:
             break
     assert bench.link.stats.rx_msgs - before == 250 and got == 250
+
+
+def test_link_traffic_leaves_no_cyclic_garbage(bench):
+    """The process runs with the collector disabled (gc.freeze + gc.disable): the link must not create cycles."""
+    import gc
+    items = [home_item()] + [global_item(*p) for p in TABLE1]
+    bench.upload(items)
+    bench.download()
+    gc.collect()
+    gc.disable()
+    try:
+        for _ in range(2):
+            bench.upload(items)
+            bench.download()
+            bench.download(use_int=False)
+            bench.command(CMD.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            bench.command(CMD.MAV_CMD_DO_SET_MODE, 1, 16)
+            bench.command(CMD.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            bench.command(CMD.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, 50_000)
+            bench.command(CMD.MAV_CMD_NAV_TAKEOFF)                      # unsupported
+            bench.gcs.mav.param_request_list_send(1, 1)
+            bench.gcs.mav.param_set_send(1, 1, b"WP_KU", 99.0, 9)      # refused
+            bench.gcs.mav.timesync_send(0, 5)
+            bench.link.statustext(6, "x" * 120)                         # chunked
+            bad = list(items)
+            bad[2] = {**bad[2], "z": 5.0}                               # above the surface: refused
+            assert bench.upload(bad) == mavlink.MAV_MISSION_INVALID_PARAM7
+            bench.step(100)
+            bench.flush()
+        assert gc.collect() == 0
+    finally:
+        gc.enable()
