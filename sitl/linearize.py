@@ -167,8 +167,6 @@ def compare_paper(A: np.ndarray, B: np.ndarray, ref: dict | None = None) -> list
     def add(eq, item, printed, model, rule):
         if rule == "dec4":
             ok = _dec(model) == float(printed)
-        elif rule == "sig1":
-            ok = _sig(model, 1) == float(printed)
         elif rule == "sig4":
             ok = abs(model) < 1e-9 if printed == 0 else _sig(model, 4) == float(printed)
         elif rule == "physics":
@@ -228,7 +226,7 @@ def _add_tf(add, eq, pnum, pden, num, den):
 
 def format_comparison(rows: list[dict]) -> str:
     """A readable side-by-side table with ok/off marks."""
-    rules = {"dec4": "4 decimals", "sig1": "1 sig. digit", "sig4": "4 sig. digits",
+    rules = {"dec4": "4 decimals", "sig4": "4 sig. digits",
              "physics": "kept -u0 (eq. 15 omits it)"}
     lines = [f"{'eq':<5} {'entry':<18} {'paper':>12} {'model':>16}  {'':4} precision"]
     for r in rows:
