@@ -260,6 +260,8 @@ class Firmware:
             self.clock.spin_s = value * 1e-6
         elif name == "PLANT_TIMEOUT":
             self.plant.timeout_s = value
+        elif name == "LINK_RATE":
+            self.sched.set_task_rate("gcs_link", value)
 
     # --- run ----------------------------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:

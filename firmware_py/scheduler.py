@@ -132,6 +132,17 @@ class Scheduler:
         self.period_s = 1.0 / rate_hz
         self.perf.rate_hz = self.rate_hz
 
+    def set_task_rate(self, name: str, rate_hz: float) -> None:
+        """Change a slow task's rate (slow path, e.g. a LINK_RATE param change); it falls due on its new grid."""
+        for i, t in enumerate(self.tasks):
+            if t.name == name:
+                if t.rate_hz == 0.0 or not rate_hz > 0.0:
+                    raise ValueError(f"task {name}: only a slow task's rate can change, to > 0 Hz")
+                self._task_period[i] = 1.0 / rate_hz
+                self.stats[i].rate_hz = float(rate_hz)
+                return
+        raise KeyError(name)
+
     def rebase(self, t_s: float) -> None:
         """Vehicle time jumped (the plant restarted): vehicle-paced tasks fall due from ``t_s`` on."""
         for i in self._slow:

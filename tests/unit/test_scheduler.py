@@ -240,6 +240,21 @@ def test_set_rate_restarts_the_grid_at_the_current_tick():
     assert perf.rate_hz == 200.0
 
 
+def test_set_task_rate():
+    clock, perf, sched, recs = make([("control", 0, 5000, 0.0, False), ("link", 10, 5000, 0.0, False)])
+    for _ in range(50):                 # 1 s: 10 runs at 10 Hz
+        sched.run_once()
+    sched.set_task_rate("link", 25.0)
+    for _ in range(50):                 # the next second at 25 Hz
+        sched.run_once()
+    assert len(recs["link"].calls) == 10 + 25
+    assert perf.tasks[1].rate_hz == 25.0
+    with pytest.raises(ValueError):
+        sched.set_task_rate("control", 10.0)
+    with pytest.raises(KeyError):
+        sched.set_task_rate("nope", 10.0)
+
+
 def test_bad_tables_rejected():
     clock = FakeClock()
     with pytest.raises(ValueError, match="unique"):
