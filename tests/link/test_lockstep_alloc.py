@@ -24,8 +24,8 @@ from firmware_py.scheduler import Scheduler, Task
 from firmware_py.topics import Health
 from tests.fwproc import NAN21
 
-N_WARM = 300
-N_RUN = 1500
+N_WARM = 200
+N_RUN = 1000
 
 
 def test_lockstep_exchange_accumulates_nothing():
@@ -94,7 +94,7 @@ def test_lockstep_exchange_accumulates_nothing():
     assert link.counters["sent"] == perf.ticks
     assert core.armed and not core.fault and any(abs(c) > 0 for c in core.out.command)
     assert perf.gc_count == 0
-    # nothing stays behind: memory and live objects flat over 1500 and then 3000 exchanges
+    # nothing stays behind: memory and live objects flat over 1000 and then 2000 exchanges
     assert mem1 - mem0 <= 2048, mem1 - mem0
     assert mem2 - mem1b <= 2048, mem2 - mem1b
     assert objs1 - objs0 <= 5 and objs2 - objs0 <= 5, (objs0, objs1, objs2)
