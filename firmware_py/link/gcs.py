@@ -34,7 +34,6 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
-from firmware_py.link.fastpack import FastSender
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
@@ -69,8 +68,8 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
 MAX_RX_PER_UPDATE = 64          # messages taken per update; the rest wait in the socket for the next one
-UDP_RCVBUF = 1 << 20            # bytes asked for the UDP receive buffer
 RX_BUDGET_S = 0.001             # and at most this long spent on them, so a flood cannot stall the loop
+UDP_RCVBUF = 1 << 20            # bytes asked for the UDP receive buffer (room for a burst of requests)
 MAX_STATUSTEXT_PER_UPDATE = 8
 STATUSTEXT_QUEUE = 64
 SERIAL_TX_BUFFER = 64 * 1024    # bytes held back when a serial device is full (then whole messages are dropped)
@@ -150,7 +149,7 @@ class GcsLink:
             raise LinkError(f"home: {e}") from None
         self.conn = self._open(url)
         self.mav = self.conn.mav
-        self.fast = FastSender(self.conn)        # framing for the periodic streams (same seq and ids as mav)
+        self.fast = fp.FastSender(self.conn)        # framing for the periodic streams (same seq and ids as mav)
         self._serial_fd = -1
         self._tx_pending = bytearray()
         if isinstance(self.conn, mavutil.mavserial):
