@@ -259,8 +259,8 @@ _DEG = "deg"
 CORE_PARAMS: tuple[ParamDef, ...] = (
     # vehicle and thrusters (agree with the plant's vehicle file; the firmware never reads it)
     ParamDef("VEH_LENGTH", 2.4, "m", 0.5, 20.0, "Vehicle length L; the default circle of acceptance is 2 L (eq. 3)"),
-    ParamDef("THR_ARM_A", 0.9, "m", 0.05, 10.0, "Arm of the vertical thrusters about the CG along x: M = a (T3 - T2)"),
-    ParamDef("THR_ARM_B", 0.5, "m", 0.05, 10.0, "Arm of the horizontal thrusters about the CG along y: N = b (T0 - T1)"),
+    ParamDef("THR_ARM_A", 0.8, "m", 0.05, 10.0, "Arm of the vertical thrusters about the CG along x: M = a (T3 - T2)"),
+    ParamDef("THR_ARM_B", 0.3, "m", 0.05, 10.0, "Arm of the horizontal thrusters about the CG along y: N = b (T0 - T1)"),
     ParamDef("THR_FWD_MAX", 120.0, "N", 1.0, 2000.0, "Largest forward thrust of one thruster"),
     ParamDef("THR_REV_MAX", 85.0, "N", 1.0, 2000.0, "Largest reverse thrust of one thruster (a magnitude)"),
     # guidance (eqs. 2-7)
@@ -268,12 +268,12 @@ CORE_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("WP_DEPTH_TOL", 1.0, "m", 0.05, 50.0, "Depth tolerance rho_z of the acceptance test (eq. 6)"),
     ParamDef("WP_KU", 0.8, "m/s", 0.0, 3.0, "Upper limit k_u of the reference speed (eq. 4)"),
     ParamDef("WP_KS", 1.0, "m", 0.01, 100.0, "Distance scale k_s of the reference speed law (eq. 4)"),
-    ParamDef("WP_PITCH_MAX", 20.0, _DEG, 1.0, 45.0, "Clamp of the diving-LOS pitch reference theta_r (eq. 5)"),
+    ParamDef("WP_PITCH_MAX", 17.0, _DEG, 1.0, 45.0, "Clamp of theta_r (eq. 5); below the 20 deg validity limit, leaving room for overshoot"),
     ParamDef("SK_RADIUS", 0.0, "m", 0.0, 500.0, "Station-keeping neighbourhood radius (eq. 7); 0 means the waypoint's circle"),
     ParamDef("SK_HYST", 1.0, "m", 0.0, 50.0, "Station-keeping hysteresis: leave beyond radius+hyst, re-enter at the radius"),
     ParamDef("SK_BRAKE", 1.0, "", 0.0, 1.0, "Inside the neighbourhood: 1 = speed loop holds u = 0, 0 = speed loop off", True),
     # allocation (eq. 27)
-    ParamDef("ALLOC_BETA", 0.02, "1/(N m)", 0.0, 10.0, "Exponential allocation law tau1' = tau1 exp(-beta |tau6|) (eq. 27)"),
+    ParamDef("ALLOC_BETA", 0.05, "1/(N m)", 0.0, 10.0, "Exponential allocation law tau1' = tau1 exp(-beta |tau6|) (eq. 27)"),
     # control
     ParamDef("CTL_TYPE", 0.0, "", 0.0, 1.0, "Controller: 0 = PID (eqs. 10-19), 1 = LQR (eqs. 20-26)", True),
     ParamDef("CTL_Z_ERR_MAX", 1.5, "m", 0.1, 100.0, "Clamp of the depth error fed to the depth loop (keeps pitch within limits)"),

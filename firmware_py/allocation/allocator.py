@@ -11,7 +11,7 @@
 
 Usage::
 
-    alloc = Allocator(a_m=0.9, b_m=0.5, fwd_n=120.0, rev_n=85.0, beta=0.02)
+    alloc = Allocator(a_m=0.8, b_m=0.3, fwd_n=120.0, rev_n=85.0, beta=0.05)
     alloc.allocate(wrench, status, out)       # allocation-free
 """
 from __future__ import annotations
@@ -51,7 +51,7 @@ def mix_pair(common_n: float, diff_n: float, lo_n: float, hi_n: float):
 class Allocator:
     """Wrench demand (four modes) -> per-thruster thrust and normalized command, with saturation feedback."""
 
-    def __init__(self, a_m: float = 0.9, b_m: float = 0.5, fwd_n: float = 120.0, rev_n: float = 85.0,
+    def __init__(self, a_m: float = 0.8, b_m: float = 0.3, fwd_n: float = 120.0, rev_n: float = 85.0,
                  beta: float = 0.0) -> None:
         self.a = float(a_m)       # vertical thrusters' arm, m
         self.b = float(b_m)       # horizontal thrusters' arm, m

@@ -146,11 +146,12 @@ class PidController:
         if dt_s > self.dt_max:
             dt_s = self.dt_max
         if self._speed_on:
-            # eq. (27) is a deliberate cut, not saturation: back-calculate against what the thrusters
-            # could not give of tau1' = gain tau1, expressed before the cut
+            # eq. (27) is a deliberate cut, not saturation: back-calculate only against what the thrusters
+            # could not give of tau1' = gain tau1 (expressed before the cut), and integrate at the rate the
+            # cut lets the surge force through, so a hard turn neither winds the integrator up nor drains it
             gain = status.surge_gain
             ach = status.tau1 / gain if gain > 1e-6 else self.speed.demand
-            self.speed.integrate(ach, dt_s, status.sat_pos_1, status.sat_neg_1)
+            self.speed.integrate(ach, dt_s * gain, status.sat_pos_1, status.sat_neg_1)
         self.heading.integrate(status.tau6, dt_s, status.sat_pos_6, status.sat_neg_6)
         self.depth.integrate(status.tau3, dt_s, status.sat_pos_3, status.sat_neg_3)
         self.pitch.integrate(status.tau5, dt_s, status.sat_pos_5, status.sat_neg_5)

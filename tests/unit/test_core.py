@@ -168,7 +168,9 @@ def test_parameter_changes_reach_the_blocks():
     assert core.pid.speed.out_max == 200.0
     with pytest.raises(ParamError):
         core.params.set("WP_PITCH_MAX", 90.0)
-    assert core.guidance.theta_max == pytest.approx(math.radians(20.0))
+    assert core.guidance.theta_max == pytest.approx(math.radians(core.params.get("WP_PITCH_MAX")))
+    core.params.set("WP_PITCH_MAX", 12.0)
+    assert core.guidance.theta_max == pytest.approx(math.radians(12.0))
 
 
 def test_controller_switch_by_param_and_call_is_bumpless():

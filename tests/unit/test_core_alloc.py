@@ -1,16 +1,18 @@
 """The full step (guidance + controller + allocation + saturation) allocates nothing and triggers no GC.
 
-A Table 1 flight against the paper's linear models is recorded first; the recorded states are then
+A Table 1 flight against the paper's linear models is recorded first (tests/unit/paper_plant.py); its states are
 replayed into a fresh core under tracemalloc: warm-up, ``reset_peak()``, 10,000 steps that include every
 waypoint switch and the start of station keeping, traced peak minus baseline == 0 bytes, no ``gc`` run.
 
 Scalars are plain Python floats. CPython keeps freed floats on a free list (100 in 3.11) and serves new ones
 from it without calling the allocator; the number of live floats changes by a handful when an attribute
 switches between a shared constant (a clamp limit, 0.0) and a computed value. The warm-up therefore ends by
-filling the float free list, so that the traced peak does not count that bounded reserve, and by emptying
-the tuple, list and dict free lists (holding what they had), so that a tuple, list or dict made in the step
-has to come from the allocator and shows in the peak, as arrays, ints beyond the small-int cache and
-exceptions always do. The replay loop's own cost is measured the same way with a no-op step and subtracted.
+a full collection (which empties every free list), then refills the float free list, so that the traced
+peak does not count that bounded reserve, and keeps the tuple, list and dict free lists empty (holding what
+they get), so that a tuple, list or dict made in the step has to come from the allocator and shows in the
+peak, as arrays, ints beyond the small-int cache and exceptions always do. No collection may run in between
+(it would empty the float free list again). The replay loop's own cost is measured the same way with a no-op
+step and subtracted.
 """
 from __future__ import annotations
 
@@ -19,16 +21,14 @@ import tracemalloc
 
 import pytest
 
-from firmware_py.core import AutopilotCore, Mode, Waypoint
+from firmware_py.core import AutopilotCore, Mode
 from firmware_py.gains import load_gains
 from firmware_py.params import build_default_table
 from firmware_py.topics import VehicleState
-from tests.unit.paper_plant import PaperPlant
+from tests.unit.paper_plant import TABLE1, fly_table1
 
-DT = 0.02
 WARMUP = 100
 STEPS = 10_000
-TABLE1 = [Waypoint(10, 20, 10), Waypoint(40, 20, 20), Waypoint(50, 50, 10), Waypoint(80, 60, 0)]
 
 
 def _core(controller: str) -> AutopilotCore:
@@ -43,16 +43,8 @@ def _core(controller: str) -> AutopilotCore:
 
 
 def _record(controller: str) -> list[tuple]:
-    core = _core(controller)
-    plant = PaperPlant(core.params.get("THR_ARM_A"), core.params.get("THR_ARM_B"))
-    rows = []
-    st = core.state
-    for _ in range(WARMUP + STEPS):
-        plant.write(st)
-        rows.append((st.time_us, st.x, st.y, st.z, st.phi, st.theta, st.psi, st.u, st.v, st.w, st.p, st.q, st.r))
-        core.step(DT)
-        plant.step(core.out.thrust_n, DT)
-    assert core.reached_count == 4, "the recorded flight must include every waypoint switch"
+    rows = fly_table1(controller).rows[:WARMUP + STEPS]
+    assert len(rows) == WARMUP + STEPS
     return rows
 
 
@@ -63,24 +55,39 @@ def _traced_peak(step, st, warm, traced) -> tuple[int, int]:
     def on_gc(phase, info):
         gc_runs.append(phase)
 
-    dt = DT
+    dt = 0.02
     tracemalloc.start()
     try:
         for (t, x, y, z, phi, th, psi, u, v, w, p, q, r) in warm:
             st.time_us, st.x, st.y, st.z, st.phi, st.theta, st.psi = t, x, y, z, phi, th, psi
             st.u, st.v, st.w, st.p, st.q, st.r = u, v, w, p, q, r
             step(dt)
-        spare = [float(i) + 0.5 for i in range(200)]    # freed at once: fills the float free list
+        gc.collect()                 # a full collection also empties CPython's free lists ...
+        gc.disable()                 # ... so none may run until the traced loop starts
+        spare = [float(i) + 0.5 for i in range(200)]    # freed at once: refills the float free list
         del spare
         drained = _drain_free_lists()                    # a tuple, list or dict made now must be allocated
+        gc.enable()
+        gc.collect(0)                # restart the allocation count (a young collection keeps the free lists)
         slot = [None]
         gc.callbacks.append(on_gc)
         tracemalloc.reset_peak()
         base, _ = tracemalloc.get_traced_memory()
         slot[0] = (base, base)          # takes back the 2-tuple that call just freed to the free list
         for (t, x, y, z, phi, th, psi, u, v, w, p, q, r) in traced:
-            st.time_us, st.x, st.y, st.z, st.phi, st.theta, st.psi = t, x, y, z, phi, th, psi
-            st.u, st.v, st.w, st.p, st.q, st.r = u, v, w, p, q, r
+            st.time_us = t      # one by one: a multiple assignment would build a tuple per step
+            st.x = x
+            st.y = y
+            st.z = z
+            st.phi = phi
+            st.theta = th
+            st.psi = psi
+            st.u = u
+            st.v = v
+            st.w = w
+            st.p = p
+            st.q = q
+            st.r = r
             step(dt)
         _, peak = tracemalloc.get_traced_memory()
         del drained

@@ -170,16 +170,17 @@ def test_loops_integrate_with_the_saturation_feedback():
     assert c.speed.i == pytest.approx(5.0 * 0.5 * 0.02) and c.pitch.i == pytest.approx(30.0 * 10 * DEG * 0.02)
 
 
-def test_exponential_law_cut_is_not_windup_feedback():
-    # eq. (27) scales tau1 on purpose: the speed integrator keeps integrating while the cut is active
+def test_exponential_law_cut_slows_the_speed_integrator_without_draining_it():
+    # eq. (27) scales tau1 on purpose: no back-calculation against the cut, integration at gain x the rate
     c = controller()
+    c.speed.kb = 10.0
     st = VehicleState(valid=True)
     sp = GuidanceSetpoint(u_d=0.5, speed_active=True)
     w = WrenchSetpoint()
     c.update(st, sp, w)
     gain = 0.3
     c.integrate(AllocatorStatus(tau1=gain * w.tau1, surge_gain=gain), 0.02)
-    assert c.speed.i == pytest.approx(5.0 * 0.5 * 0.02)
+    assert c.speed.i == pytest.approx(5.0 * 0.5 * 0.02 * gain)
 
 
 def test_bumpless_preset_continues_the_integrating_loops():
