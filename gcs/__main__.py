@@ -322,9 +322,13 @@ def _param(a, c: VehicleClient) -> int:
         return 0
     if a.action == "load":
         failed = []
+        known = {name: ptype for name, _v, ptype in c.param_list()}
         for name, value in a.param_values:
+            if name not in known:
+                failed.append(f"parameter {name}: unknown to the vehicle")
+                continue
             try:
-                c.param_set(name, value)
+                c.param_set(name, value, ptype=known[name])
             except LinkError as e:
                 failed.append(str(e))
         for f in failed:

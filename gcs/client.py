@@ -454,12 +454,16 @@ class VehicleClient:
         why = self.last_statustext()
         raise LinkError(f"parameter {name}: no answer (unknown parameter?)" + (f" ({why})" if why else ""))
 
-    def param_set(self, name: str, value: float, timeout_s: float = 3.0) -> float:
-        """Set a parameter; returns the value the vehicle reports, LinkError if it kept another value."""
+    def param_set(self, name: str, value: float, timeout_s: float = 3.0, ptype: int | None = None) -> float:
+        """Set a parameter; returns the value the vehicle reports, LinkError if it kept another value.
+
+        ``ptype`` (MAV_PARAM_TYPE) saves reading the parameter first when the caller knows it (from a list).
+        """
         name = name.strip().upper()
         if not math.isfinite(value):
             raise LinkError(f"parameter {name}: {value} is not a finite number")
-        _old, ptype = self.param_get(name, timeout_s)
+        if ptype is None:
+            _old, ptype = self.param_get(name, timeout_s)
         since = self.vehicle_time_ms
         for _ in range(3):
             self.conn.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value), ptype)

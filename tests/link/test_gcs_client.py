@@ -134,12 +134,13 @@ def test_arm_mode_start_and_errors(vehicle):
     with VehicleClient(vehicle) as c:
         hb = c.wait_heartbeat(20)
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == 16
-    _ok(gcs_cli(vehicle, "mode", "AUTO"))
-    _ok(gcs_cli(vehicle, "start"))
+        c.set_mode("MANUAL")
+    _ok(gcs_cli(vehicle, "start"))                       # MISSION_START enters AUTO at waypoint 1
     with VehicleClient(vehicle) as c:
         c.wait_heartbeat(20)
+        assert c.custom_mode == 3
         cur = c.wait("MISSION_CURRENT", 10, "MISSION_CURRENT")
-        assert cur.seq >= 1 and c.custom_mode == 3
+        assert cur.seq >= 1
     _ok(gcs_cli(vehicle, "disarm"))
     with VehicleClient(vehicle) as c:
         hb = c.wait_heartbeat(20)
