@@ -346,7 +346,7 @@ def _no_mission(a) -> int:
     url = f"udpout:127.0.0.1:{a.gcs_port}"
     try:
         _start_vehicle(launcher, a, None, out, url)
-        print(f"{PROG}: vehicle up: home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
+        print(f"{PROG}: vehicle started: home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
               f"sends to UDP 127.0.0.1:{a.gcs_port}")
         print(f"  connect QGroundControl (UDP, port {a.gcs_port}) or: mavproxy.py --master=udpin:127.0.0.1:{a.gcs_port}")
         print(f"  logs in {out}; Ctrl-C to stop")
