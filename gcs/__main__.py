@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("tlogs", nargs="+")
     s.add_argument("--out", required=True, metavar="FIG.png")
     s.add_argument("--labels", default=None, help="comma-separated run labels (default: file names)")
+    s.add_argument("--mission", default=None, metavar="FILE",
+                   help="draw the waypoints of this mission file (default: the mission uploaded in the log)")
     return p
 
 
@@ -138,6 +140,7 @@ def _validate(a) -> None:
                 raise UsageError(f"{t}: no such file")
         if a.labels is not None and len(a.labels.split(",")) != len(a.tlogs):
             raise UsageError(f"--labels names {len(a.labels.split(','))} runs for {len(a.tlogs)} logs")
+        a.mission_obj = load_mission(a.mission) if a.mission else None
 
 
 def read_param_file(path: str) -> list[tuple[str, float]]:
@@ -366,7 +369,7 @@ def _log(a, c: VehicleClient) -> int:
 def _plot(a) -> int:
     from gcs.plot import plot_tlogs
     try:
-        out = plot_tlogs(a.tlogs, a.out, labels=a.labels.split(",") if a.labels else None)
+        out = plot_tlogs(a.tlogs, a.out, labels=a.labels.split(",") if a.labels else None, mission=a.mission_obj)
     except (OSError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

@@ -23,12 +23,15 @@ __all__ = ["plot_flights", "plot_tlogs"]
 _STYLES = ("-", "--", ":", "-.")
 
 
-def plot_tlogs(paths, out: str | Path, labels=None, title: str | None = None) -> Path:
+def plot_tlogs(paths, out: str | Path, labels=None, title: str | None = None, mission=None) -> Path:
     flights = [load_flight(p) for p in paths]
-    return plot_flights(flights, out, labels=labels, title=title)
+    return plot_flights(flights, out, labels=labels, title=title, mission=mission)
 
 
-def plot_flights(flights: list[Flight], out: str | Path, labels=None, title: str | None = None) -> Path:
+def plot_flights(flights: list[Flight], out: str | Path, labels=None, title: str | None = None,
+                 mission=None) -> Path:
+    """Fig. 7 of ``flights``; waypoints from the first log that holds an upload, or from ``mission`` (a
+    gcs.missions.Mission, placed about its own home or the log's HOME_POSITION) when given."""
     if not flights:
         raise ValueError("no flights to plot")
     labels = list(labels) if labels else [f.label for f in flights]
@@ -37,6 +40,15 @@ def plot_flights(flights: list[Flight], out: str | Path, labels=None, title: str
     fig, axs = plt.subplots(2, 2, figsize=(11, 8.5))
     ax_v, ax_h, ax_e, ax_d = axs[0, 0], axs[0, 1], axs[1, 0], axs[1, 1]
     wps = next((f.waypoints for f in flights if f.waypoints), [])
+    if mission is not None:
+        home = mission.home
+        if home is None and not mission.is_local:
+            h = next((f.home for f in flights if f.home), None)
+            if h is None:
+                raise ValueError("a global mission needs a home: the logs hold no HOME_POSITION")
+            from gcs.missions import Home
+            home = Home(*h)
+        wps = [(n, e, d, it.radius_m, it.hold_s) for (n, e, d), it in zip(mission.local_points(home), mission.items)]
     radius_default = next((f.default_radius_m() for f in flights if f.waypoints), 4.8)
     for k, (n, e, d, rad, _hold) in enumerate(wps, start=1):
         r = rad if rad > 0 else radius_default

@@ -391,7 +391,7 @@ def _simulate(a) -> int:
     except OSError as e:
         print(f"{PROG}: error: cannot create {out}: {e.strerror or e}", file=sys.stderr)
         return 2
-    from gcs.plot import plot_tlogs
+    from gcs.plot import plot_flights
     from gcs.summary import conclusions, load_flight, summarize
 
     ctls = ["lqr", "pid"] if a.controller == "both" else [a.controller]
@@ -401,6 +401,7 @@ def _simulate(a) -> int:
     print(f"{PROG}: mission {a.mission_obj.source} ({len(a.mission_obj.items)} waypoints), home "
           f"{a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}, runs {', '.join(r.name for r in runs)}; output {out}")
     summary: dict = {}
+    flights = {}
     failures = []
     for run in runs:
         t0 = time.monotonic()
@@ -409,7 +410,8 @@ def _simulate(a) -> int:
         print(f"[{run.name}] {'ok' if ok else 'FAILED'}: {reason} ({wall:.1f} s wall)")
         tlog = out / f"flight-{run.name}.tlog"
         try:
-            s = summarize(load_flight(tlog))
+            flights[run.name] = load_flight(tlog)
+            s = summarize(flights[run.name])
         except Exception as e:       # a log cut short by a crash: report, keep the other runs
             s = {"error": f"cannot read {tlog}: {e}"}
         s["ok"], s["reason"], s["wall_s"] = ok, reason, round(wall, 2)
@@ -419,11 +421,10 @@ def _simulate(a) -> int:
             failures.append(run.name)
     summary["conclusions"] = conclusions(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    tlogs = [out / f"flight-{r.name}.tlog" for r in runs if not r.name.endswith("_beta0")]
-    tlogs = [t for t in tlogs if t.is_file() and t.stat().st_size > 0]
-    if tlogs:
+    shown = [r.name for r in runs if not r.name.endswith("_beta0") and r.name in flights and len(flights[r.name].t)]
+    if shown:
         try:
-            plot_tlogs(tlogs, out / "fig7.png", labels=[t.stem.replace("flight-", "").upper() for t in tlogs])
+            plot_flights([flights[k] for k in shown], out / "fig7.png", labels=[k.upper() for k in shown])
         except Exception as e:
             print(f"{PROG}: no figure: {e}", file=sys.stderr)
     print()

@@ -181,3 +181,11 @@ def test_plot_is_a_png(flight_tlog, tmp_path):
     assert width > 800 and height > 600 and len(data) > 20_000
     with pytest.raises(ValueError):
         plot_tlogs([flight_tlog], tmp_path / "x.png", labels=["a", "b"])
+
+
+def test_plot_waypoints_from_a_mission_file(flight_tlog, tmp_path):
+    from gcs.missions import Home, load_mission, table1_path
+    import dataclasses
+    g = dataclasses.replace(load_mission(table1_path()).to_global(Home(*HOME)), home=None)
+    out = plot_tlogs([flight_tlog], tmp_path / "m.png", mission=g)       # placed about the log's HOME_POSITION
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
