@@ -9,7 +9,7 @@
       plot FILE.tlog [FILE.tlog ...] --out fig.png [--labels A,B]
 
 Exit codes: 0 success; 1 the vehicle or the link failed (no heartbeat, refused, timeout, failed run);
-2 a bad argument or file (one line naming it; nothing is sent); 130/143 interrupted by SIGINT/SIGTERM
+2 a bad argument or file, or a connection string that cannot be opened (one line naming it; nothing is sent); 130/143 interrupted by SIGINT/SIGTERM
 (the log files are flushed and closed first; for ``log``, which runs until interrupted, 0).
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ import tomllib
 from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
-from gcs.client import DEFAULT_URL, MODES, LinkError, VehicleClient, mode_number
+from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, Home, MissionFileError, load_mission, save_mission, frame_name
 from gcs.tlog import Recorder
 
@@ -234,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
                                if sev <= 4 else None)
         client.wait_heartbeat(a.timeout)
         return _dispatch(a, client)
+    except ConnectError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
     except LinkError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 1

@@ -33,7 +33,7 @@ from gcs.missions.model import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL
                                 MissionItem)
 from gcs.tlog import vehicle_time_ms
 
-__all__ = ["VehicleClient", "LinkError", "MODES", "mode_number", "mode_name", "to_wire", "from_wire",
+__all__ = ["VehicleClient", "LinkError", "ConnectError", "MODES", "mode_number", "mode_name", "to_wire", "from_wire",
            "DEFAULT_URL"]
 
 mavlink = mavutil.mavlink
@@ -51,6 +51,10 @@ _GLOBAL_SCALE = 1e7    # degrees * 1e7
 
 class LinkError(RuntimeError):
     """A one-line reason why a ground-station operation failed."""
+
+
+class ConnectError(LinkError):
+    """The connection string cannot be opened (bad syntax, unknown device, port in use)."""
 
 
 def mode_number(name: str) -> int:
@@ -104,11 +108,11 @@ def _open(url: str, sysid: int, compid: int):
         try:
             baud = int(b)
         except ValueError:
-            raise LinkError(f"bad baud rate {b!r} in connection string") from None
+            raise ConnectError(f"bad baud rate {b!r} in connection string {url},{b}") from None
     try:
         return mavutil.mavlink_connection(url, baud=baud, source_system=sysid, source_component=compid)
     except Exception as e:   # pymavlink raises OSError, SerialException, ValueError... for a bad device
-        raise LinkError(f"cannot open {url}: {getattr(e, 'strerror', None) or e}") from None
+        raise ConnectError(f"cannot open {url}: {getattr(e, 'strerror', None) or e}") from None
 
 
 class VehicleClient:

@@ -177,3 +177,14 @@ def test_no_vehicle_is_a_one_line_error():
                         "arm"], capture_output=True, text=True, timeout=30)
     line = _one_line_error(r, 1)
     assert "no vehicle heartbeat" in line
+
+
+@pytest.mark.parametrize("url, text", [
+    ("udpin:127.0.0.1:notaport", "cannot open udpin:127.0.0.1:notaport"),
+    ("/dev/no_such_tty,57600", "cannot open /dev/no_such_tty"),
+    ("/dev/no_such_tty,fast", "bad baud rate 'fast'"),
+])
+def test_a_connection_that_cannot_open_is_a_usage_error(url, text):
+    r = subprocess.run([PYTHON, "-m", "gcs", "--connect", url, "--timeout", "0.5", "arm"],
+                       capture_output=True, text=True, timeout=30)
+    assert text in _one_line_error(r, 2)
