@@ -2,8 +2,8 @@
 
 - ``loop_part``: the real firmware process in wall-clock mode against the real plant process (``sitl --realtime``)
   at 50 Hz, 100 Hz and 1 kHz: wake-up lateness p50/p99/p99.9/max, missed deadlines, overruns, CPU %, garbage
-  collections, RSS growth; right after each, ``cyclictest`` (rt-tests, the C reference) at the same interval on
-  the same CPU with the same priority, and the ratio of the two p99s (None when cyclictest is absent).
+  collections, RSS growth; interleaved with it, ``cyclictest`` (rt-tests, the C reference) at the same interval
+  on the same CPU with the same priority, and the ratio of the two p99s (None when cyclictest is absent).
 - ``lockstep_part``: the Table 1 mission flown in lockstep with PID and with LQR: real-time factor (vehicle time
   over wall time), ODOMETRY-received to HIL_ACTUATOR_CONTROLS-sent latency p50/p99, garbage collections, RSS
   growth, MAVLink messages per second through the plant link and the ground-station link.
@@ -126,7 +126,33 @@ def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int 
 
     missed = sum(c for us, c in hist.items() if us > interval_us) + overflow
     return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
-            "missed": missed}
+            "missed": missed, "hist": hist, "overflow": overflow}
+
+
+def _merge_cyclictest(runs: list[dict], interval_us: int) -> dict | None:
+    """One summary of several cyclictest runs (their histograms added)."""
+    runs = [r for r in runs if r is not None]
+    if not runs:
+        return None
+    hist: dict[int, int] = {}
+    for r in runs:
+        for us, c in r["hist"].items():
+            hist[us] = hist.get(us, 0) + c
+    overflow = sum(r["overflow"] for r in runs)
+    max_us = max(r["max_us"] for r in runs)
+    n = sum(hist.values()) + overflow
+
+    def pct(p: float) -> float:
+        rank = max(1, int(n * p / 100.0 + 0.999999))
+        acc = 0
+        for us in sorted(hist):
+            acc += hist[us]
+            if acc >= rank:
+                return float(us)
+        return max_us
+
+    return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
+            "missed": sum(c for us, c in hist.items() if us > interval_us) + overflow, "runs": len(runs)}
 
 
 # --- the loop against the plant -----------------------------------------------------------------------------
@@ -152,30 +178,53 @@ def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, 
         fw.stop()
         plant.stop()
     try:
-        d = json.loads(pj.read_text())
+        return json.loads(pj.read_text())
     except (OSError, ValueError):
         raise RuntimeError(f"firmware at {rate_hz} Hz wrote no report:\n{fw.output()[-2000:]}") from None
-    ticks = d["ticks"]
-    return {"wake_p50_us": d["wake_p50_us"], "wake_p99_us": d["wake_p99_us"], "wake_p999_us": d["wake_p999_us"],
-            "wake_max_us": d["wake_max_us"], "missed": d["missed"], "slips": d["slips"], "ticks": ticks,
-            "missed_fraction": d["missed"] / (ticks + d["missed"]) if ticks else 0.0,
-            "overruns": d["overruns"], "cpu_percent": d["cpu_percent"], "gc_collections": d["gc_collections"],
-            "rss_growth_kib": d["rss_growth_kib"], "seconds": d["wall_s"],
-            "fifo": d["realtime_setup"]["fifo"], "cpu": d["realtime_setup"]["cpu"],
-            "control_avg_us": d["tasks"][0]["avg_us"], "plant_rx": d["plant"]["rx"]}
 
 
-def loop_part(seconds: float = 20.0, rates=RATES, workdir: Path | None = None) -> dict:
-    """The wall-clock loop at each rate, then cyclictest at the same interval; keyed by rate (str)."""
+def _merge_loop(runs: list[dict]) -> dict:
+    """One summary of several firmware runs at one rate (histograms and counters added)."""
+    from .perf import Histogram
+    h = Histogram()
+    for d in runs:
+        h.merge_counts(d["wake_hist_counts"], d["wake_max_us"])
+    ticks = sum(d["ticks"] for d in runs)
+    missed = sum(d["missed"] for d in runs)
+    wall = sum(d["wall_s"] for d in runs)
+    cpu = sum(d["cpu_s"] for d in runs)
+    return {"wake_p50_us": h.percentile(50), "wake_p99_us": h.percentile(99), "wake_p999_us": h.percentile(99.9),
+            "wake_max_us": h.max_us, "missed": missed, "slips": sum(d["slips"] for d in runs), "ticks": ticks,
+            "missed_fraction": missed / (ticks + missed) if ticks else 0.0,
+            "overruns": sum(d["overruns"] for d in runs), "cpu_percent": 100.0 * cpu / wall if wall > 0 else 0.0,
+            "gc_collections": sum(d["gc_collections"] for d in runs),
+            "rss_growth_kib": max(d["rss_growth_kib"] for d in runs), "seconds": wall, "runs": len(runs),
+            "fifo": all(d["realtime_setup"]["fifo"] for d in runs), "cpu": runs[0]["realtime_setup"]["cpu"],
+            "control_avg_us": sum(d["tasks"][0]["avg_us"] * d["ticks"] for d in runs) / ticks if ticks else 0.0}
+
+
+def loop_part(seconds: float = 20.0, rates=RATES, chunks: int = 4, workdir: Path | None = None) -> dict:
+    """The wall-clock loop at each rate beside cyclictest at the same interval; keyed by rate (str).
+
+    The host of a virtual machine steals CPU time in bursts of seconds, so the two are interleaved in ``chunks``
+    pieces (loop, cyclictest, loop, cyclictest, ...) of ``seconds / chunks`` each, and each side's pieces are
+    added up: both see the same weather.
+    """
     cpus = _cpus()
     fw_cpu = cpus[-1] if cpus else None
     plant_cpu = cpus[0] if len(cpus) > 1 else None
+    piece = seconds / chunks
     out = {}
     with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
         wd = Path(workdir or tmp)
         for rate in rates:
-            r = _loop_once(rate, seconds, wd, fw_cpu, plant_cpu)
-            ct = cyclictest(int(round(1e6 / rate)), seconds, fw_cpu)
+            interval = int(round(1e6 / rate))
+            fw_runs, ct_runs = [], []
+            for _ in range(chunks):
+                fw_runs.append(_loop_once(rate, piece, wd, fw_cpu, plant_cpu))
+                ct_runs.append(cyclictest(interval, piece, fw_cpu))
+            r = _merge_loop(fw_runs)
+            ct = _merge_cyclictest(ct_runs, interval)
             r["cyclictest_p99_us"] = ct["p99_us"] if ct else None
             r["cyclictest"] = ct
             r["p99_ratio"] = (r["wake_p99_us"] / ct["p99_us"]) if ct and ct["p99_us"] > 0 else None
@@ -317,7 +366,7 @@ def run_parts(parts=("loop", "lockstep", "plant"), quick: bool = False) -> dict:
     """Run the named parts; ``quick`` runs each briefly (a smoke check of a few seconds)."""
     res: dict = {}
     if "loop" in parts:
-        res["loop"] = loop_part(seconds=3.0 if quick else 20.0)
+        res["loop"] = loop_part(seconds=3.0, chunks=1) if quick else loop_part(seconds=20.0, chunks=4)
     if "lockstep" in parts:
         res["lockstep"] = lockstep_part(sim_s=60.0 if quick else 600.0)
     if "plant" in parts:

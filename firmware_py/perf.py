@@ -71,6 +71,16 @@ class Histogram:
                 return e if e < self.max_us else self.max_us
         return self.max_us
 
+    def merge_counts(self, counts, max_us: float) -> None:
+        """Add another histogram's counts (same bins) and maximum, e.g. from several runs."""
+        if len(counts) != len(self.counts):
+            raise ValueError(f"{len(counts)} bins, this histogram has {len(self.counts)}")
+        for i, c in enumerate(counts):
+            self.counts[i] += int(c)
+            self.n += int(c)
+        if max_us > self.max_us:
+            self.max_us = max_us
+
     def clear(self) -> None:
         counts = self.counts
         for i in range(len(counts)):
@@ -259,6 +269,7 @@ class Perf:
                 "gc_time_s": self.gc_time_s,
                 "wake_p50_us": h.percentile(50.0), "wake_p99_us": h.percentile(99.0),
                 "wake_p999_us": h.percentile(99.9), "wake_max_us": h.max_us, "wake_n": h.n,
+                "wake_hist_counts": list(h.counts),
                 "latency_p50_us": self.latency_hist.percentile(50.0),
                 "latency_p99_us": self.latency_hist.percentile(99.0),
                 "latency_max_us": self.latency_hist.max_us, "latency_n": self.latency_hist.n,

@@ -69,6 +69,22 @@ def test_histogram_add_allocates_nothing_and_never_grows():
     assert peak - base <= 256
 
 
+def test_histogram_merge_equals_one_histogram_of_everything():
+    a, b, both = Histogram(), Histogram(), Histogram()
+    for i in range(1, 500):
+        a.add(float(i))
+        both.add(float(i))
+    for i in range(500, 2000, 3):
+        b.add(float(i))
+        both.add(float(i))
+    a.merge_counts(b.counts, b.max_us)
+    assert a.counts == both.counts and a.n == both.n and a.max_us == both.max_us
+    for p in (50, 99, 99.9):
+        assert a.percentile(p) == both.percentile(p)
+    with pytest.raises(ValueError):
+        a.merge_counts([1, 2, 3], 1.0)
+
+
 def test_task_stats():
     t = TaskStats("nav", 10.0, 100.0)
     assert t.avg_us == 0.0
