@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from firmware_py.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
 
 __all__ = ["Allocator", "exp_law", "mix_pair"]
@@ -58,6 +60,19 @@ class Allocator:
         self.fwd = float(fwd_n)   # forward limit per thruster, N (positive)
         self.rev = float(rev_n)   # reverse limit per thruster, N (positive magnitude)
         self.beta = float(beta)   # eq. (27), 1/(N m)
+        self._th_arr = None       # the output arrays last written, and memoryviews on them: writing a float
+        self._cmd_arr = None      # through a memoryview costs half a numpy item assignment, allocation-free
+        self._th = None
+        self._cmd = None
+
+    def _bind(self, out: ThrusterSetpoint) -> None:
+        """Slow path (first call, or new arrays): views on the output arrays."""
+        for arr in (out.thrust_n, out.command):
+            if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.shape == (4,)
+                    and arr.flags.c_contiguous and arr.flags.writeable):
+                raise ValueError("ThrusterSetpoint arrays must be writeable float64 arrays of 4")
+        self._th_arr, self._cmd_arr = out.thrust_n, out.command
+        self._th, self._cmd = memoryview(out.thrust_n), memoryview(out.command)
 
     def authority(self) -> tuple[float, float, float, float]:
         """Largest achievable |tau6| and |tau5| and the tau1/tau3 range ends (min, max) with no moment."""
@@ -77,62 +92,62 @@ class Allocator:
         tau6 = w.tau6
         gain = math.exp(-self.beta * abs(tau6))
         tau1p = tau1 * gain                                      # eq. (27)
-        # horizontal pair: X = T0 + T1, N = b (T0 - T1)
+        # horizontal pair: X = T0 + T1, N = b (T0 - T1); the flags record which limit cut which mode
+        sp1 = sn1 = sp6 = sn6 = False
         d = tau6 / (2.0 * b)
         if d > dmax:
             d = dmax
+            sp6 = True
         elif d < -dmax:
             d = -dmax
+            sn6 = True
         ad = abs(d)
         c = 0.5 * tau1p
         if c > hi - ad:
             c = hi - ad
+            sp1 = True
         elif c < lo + ad:
             c = lo + ad
+            sn1 = True
         t0 = c + d
         t1 = c - d
-        ach1 = 2.0 * c
-        ach6 = 2.0 * b * d
+        status.tau1 = 2.0 * c
+        status.tau6 = 2.0 * b * d
         # vertical pair: Z = T2 + T3, M = a (T3 - T2)
+        sp3 = sn3 = sp5 = sn5 = False
         d = tau5 / (2.0 * a)
         if d > dmax:
             d = dmax
+            sp5 = True
         elif d < -dmax:
             d = -dmax
+            sn5 = True
         ad = abs(d)
         c = 0.5 * tau3
         if c > hi - ad:
             c = hi - ad
+            sp3 = True
         elif c < lo + ad:
             c = lo + ad
+            sn3 = True
         t2 = c - d
         t3 = c + d
-        ach3 = 2.0 * c
-        ach5 = 2.0 * a * d
-        # feedback for anti-windup: achieved modes and the side on which each demand was cut
-        status.tau1 = ach1
-        status.tau3 = ach3
-        status.tau5 = ach5
-        status.tau6 = ach6
+        status.tau3 = 2.0 * c
+        status.tau5 = 2.0 * a * d
+        # feedback for anti-windup: the side on which each demand was cut (for tau1: tau1' of eq. 27)
         status.surge_gain = gain
-        e = tau1p - ach1                 # eq. (27) shapes the demand; saturation is what is cut after it
-        tol = 1e-9 * (1.0 + abs(tau1p))
-        status.sat_pos_1 = e > tol
-        status.sat_neg_1 = e < -tol
-        e = tau3 - ach3
-        tol = 1e-9 * (1.0 + abs(tau3))
-        status.sat_pos_3 = e > tol
-        status.sat_neg_3 = e < -tol
-        e = tau5 - ach5
-        tol = 1e-9 * (1.0 + abs(tau5))
-        status.sat_pos_5 = e > tol
-        status.sat_neg_5 = e < -tol
-        e = tau6 - ach6
-        tol = 1e-9 * (1.0 + abs(tau6))
-        status.sat_pos_6 = e > tol
-        status.sat_neg_6 = e < -tol
-        th = out.thrust_n
-        cmd = out.command
+        status.sat_pos_1 = sp1
+        status.sat_neg_1 = sn1
+        status.sat_pos_3 = sp3
+        status.sat_neg_3 = sn3
+        status.sat_pos_5 = sp5
+        status.sat_neg_5 = sn5
+        status.sat_pos_6 = sp6
+        status.sat_neg_6 = sn6
+        if out.thrust_n is not self._th_arr or out.command is not self._cmd_arr:
+            self._bind(out)
+        th = self._th
+        cmd = self._cmd
         th[0] = t0
         th[1] = t1
         th[2] = t2

@@ -152,9 +152,12 @@ class PidController:
             gain = status.surge_gain
             ach = status.tau1 / gain if gain > 1e-6 else self.speed.demand
             self.speed.integrate(ach, dt_s * gain, status.sat_pos_1, status.sat_neg_1)
-        self.heading.integrate(status.tau6, dt_s, status.sat_pos_6, status.sat_neg_6)
-        self.depth.integrate(status.tau3, dt_s, status.sat_pos_3, status.sat_neg_3)
-        self.pitch.integrate(status.tau5, dt_s, status.sat_pos_5, status.sat_neg_5)
+        if self.heading.ki != 0.0:          # the paper's heading and depth loops are PD: nothing to do
+            self.heading.integrate(status.tau6, dt_s, status.sat_pos_6, status.sat_neg_6)
+        if self.depth.ki != 0.0:
+            self.depth.integrate(status.tau3, dt_s, status.sat_pos_3, status.sat_neg_3)
+        if self.pitch.ki != 0.0:
+            self.pitch.integrate(status.tau5, dt_s, status.sat_pos_5, status.sat_neg_5)
 
     def bumpless_from(self, st: VehicleState, sp: GuidanceSetpoint, w: WrenchSetpoint) -> None:
         """Preset the integrators so that the next output continues from ``w`` (slow path)."""

@@ -126,8 +126,10 @@ class Guidance:
         self.hold_left_s = 0.0
         self.inside = False          # inside the station-keeping neighbourhood
         self.psi_hold = 0.0          # heading held inside the neighbourhood / in hold modes
-        self.leg_x0 = 0.0            # start of the active leg (for the cross-track error)
-        self.leg_y0 = 0.0
+        self.leg_x0 = 0.0            # start of the active leg and its unit vector (cross-track error,
+        self.leg_y0 = 0.0            # positive with the vehicle right of the leg)
+        self.leg_ux = 0.0
+        self.leg_uy = 0.0
         self.tx = 0.0                # G_HOLD / G_DEPTH target
         self.ty = 0.0
         self.tz = 0.0
@@ -163,8 +165,7 @@ class Guidance:
     def start_mission(self, st: VehicleState) -> None:
         """Enter G_MISSION; the active leg starts at the vehicle's position."""
         self.mode = G_MISSION
-        self.leg_x0 = st.x
-        self.leg_y0 = st.y
+        self._set_leg(st.x, st.y)
 
     def start_hold(self, st: VehicleState, x: float, y: float, z: float, radius_m: float = 0.0) -> None:
         """Enter G_HOLD: station keeping about (x, y, z), heading held at the current one."""
@@ -234,7 +235,10 @@ class Guidance:
         dy = self._wy[i] - y
         d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
         if not self.holding and not self.complete:
-            if d <= self.radius(i) and abs(self._wz[i] - z) < self.depth_tol:   # eq. (6)
+            rho = self._wr[i]
+            if rho <= 0.0:
+                rho = self.radius_default
+            if d <= rho and abs(self._wz[i] - z) < self.depth_tol:              # eqs. (3), (6)
                 self.reached_count += 1
                 self.last_reached_seq = i
                 last = i == self.n - 1
@@ -259,23 +263,35 @@ class Guidance:
                     self.holding = False
                     self._advance(i)
         else:
+            z_k = self._wz[i]
             sp.psi_r = math.atan2(dy, dx)                      # eq. (2)
             sp.u_d = self.k_u * math.asin(d / (d + self.k_s)) * _TWO_OVER_PI    # eq. (4)
-            sp.theta_r = diving_los(z, self._wz[i], d, self.theta_max)         # eq. (5), NED
-            sp.z_r = self._wz[i]
+            t = -math.atan2(z_k - z, d)                        # eq. (5) in NED, planar distance (diving_los)
+            tmax = self.theta_max
+            sp.theta_r = tmax if t > tmax else (-tmax if t < -tmax else t)
+            sp.z_r = z_k
             sp.speed_active = True
             sp.station_keeping = False
             sp.dist_m = d
-            sp.xtrack_m = self._xtrack(x, y, i)
+            sp.xtrack_m = (y - self.leg_y0) * self.leg_ux - (x - self.leg_x0) * self.leg_uy
         sp.seq = self.seq
         sp.complete = self.complete
 
     def _advance(self, i: int) -> None:
-        self.leg_x0 = self._wx[i]
-        self.leg_y0 = self._wy[i]
         if i + 1 < self.n:
             self.seq = i + 1
         self.inside = False
+        self._set_leg(self._wx[i], self._wy[i])
+
+    def _set_leg(self, x0: float, y0: float) -> None:
+        """The active leg runs from (x0, y0) to waypoint ``seq``: its unit vector, for the cross-track error."""
+        self.leg_x0 = x0
+        self.leg_y0 = y0
+        lx = self._wx[self.seq] - x0
+        ly = self._wy[self.seq] - y0
+        n = math.sqrt(lx * lx + ly * ly)
+        self.leg_ux = lx / n if n > 1e-9 else 0.0
+        self.leg_uy = ly / n if n > 1e-9 else 0.0
 
     def _sk_r(self, i: int) -> float:
         return self.sk_radius if self.sk_radius > 0.0 else self.radius(i)
@@ -310,11 +326,3 @@ class Guidance:
             sp.theta_r = diving_los(st.z, tz, d, self.theta_max)
             sp.speed_active = True
 
-    def _xtrack(self, x: float, y: float, i: int) -> float:
-        """Signed cross-track error to the active leg, m (positive: vehicle right of the leg)."""
-        lx = self._wx[i] - self.leg_x0
-        ly = self._wy[i] - self.leg_y0
-        n = math.sqrt(lx * lx + ly * ly)
-        if n < 1e-9:
-            return 0.0
-        return ((y - self.leg_y0) * lx - (x - self.leg_x0) * ly) / n
