@@ -65,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=("pid", "lqr"), help="controller (sets CTL_TYPE)")
     p.add_argument("--arm", action="store_true", help="arm at start")
     p.add_argument("--mode", metavar="MODE",
-                   help="flight mode at start: " + ", ".join(MODE_NAMES) + " or its ArduSub number")
+                   help="flight mode at start (entered again at the first plant state, so that a hold holds where "
+                        "the vehicle is): " + ", ".join(MODE_NAMES) + " or its ArduSub number")
     p.add_argument("--perf", action="store_true", help="print the timing table on exit")
     p.add_argument("--perf-json", metavar="FILE",
                    help="write every timing figure, CPU use, RSS growth and link counters as JSON on exit")
@@ -197,6 +198,8 @@ class Firmware:
             text = str(e)
             raise UsageError(text if text.startswith("--gcs") else f"--gcs {args.gcs}: {text}") from None
         self.plant.notify = self._notify
+        self._start_mode = mode
+        self.plant.on_first_state = self._first_state
         if args.arm:
             core.arm(True)
         self._build_scheduler(rate)
@@ -247,6 +250,11 @@ class Firmware:
     def _report(self, dt_s: float) -> None:
         if self.perf.report(self.wall()) > 0:
             self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING
+
+    def _first_state(self) -> None:
+        """``--mode`` once more with the vehicle's real state: a hold holds where the vehicle is, not at home."""
+        if self._start_mode is not None and self.core.mode == self._start_mode:
+            self.core.set_mode(self._start_mode)
 
     def _notify(self, severity: int, text: str) -> None:
         print(f"firmware: {text}", file=sys.stderr)

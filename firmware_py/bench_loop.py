@@ -84,7 +84,8 @@ class _Child:
 def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> dict | None:
     """cyclictest at ``interval_us`` for ``seconds``: p50/p99/p99.9/max latency, us; None if not installed.
 
-    ``missed`` counts samples later than one interval (the same definition as the firmware's slips).
+    ``late_samples`` counts samples later than one interval (the firmware's ``slips``), ``missed`` the deadlines
+    they skipped (the firmware's ``missed``).
     """
     exe = shutil.which("cyclictest")
     if exe is None:
@@ -124,9 +125,19 @@ def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int 
                 return float(us)
         return max_us
 
-    missed = sum(c for us, c in hist.items() if us > interval_us) + overflow
     return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
-            "missed": missed, "hist": hist, "overflow": overflow}
+            **_late(hist, overflow, interval_us), "hist": hist, "overflow": overflow}
+
+
+def _late(hist: dict[int, int], overflow: int, interval_us: int) -> dict:
+    """Samples later than one interval (the firmware's slips) and the deadlines they skipped (its ``missed``).
+
+    cyclictest, like the firmware's loop, moves its next deadline past "now" after a late wake-up, so a sample
+    late by L us stands for floor(L / interval) deadlines that passed unserved (overflows counted once each).
+    """
+    late = sum(c for us, c in hist.items() if us > interval_us) + overflow
+    missed = sum(c * (us // interval_us) for us, c in hist.items() if us >= interval_us) + overflow
+    return {"late_samples": late, "missed": missed}
 
 
 def _merge_cyclictest(runs: list[dict], interval_us: int) -> dict | None:
@@ -152,7 +163,7 @@ def _merge_cyclictest(runs: list[dict], interval_us: int) -> dict | None:
         return max_us
 
     return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
-            "missed": sum(c for us, c in hist.items() if us > interval_us) + overflow, "runs": len(runs)}
+            **_late(hist, overflow, interval_us), "runs": len(runs)}
 
 
 # --- the loop against the plant -----------------------------------------------------------------------------
@@ -319,12 +330,18 @@ def targets(res: dict) -> list[tuple[str, bool | None, str]]:
         ct = r["cyclictest_p99_us"]
         out.append(("100 Hz: p99 wake-up <= cyclictest p99", None if ct is None else r["wake_p99_us"] <= ct,
                     f"{r['wake_p99_us']:.1f} us vs " + ("no cyclictest" if ct is None else f"{ct:.0f} us")))
+        ctm = r["cyclictest"]
         out.append((f"100 Hz: 0 missed deadlines in {r['seconds']:.0f} s", r["missed"] == 0,
-                    f"{r['missed']} missed of {r['ticks'] + r['missed']}"))
+                    f"{r['missed']} missed of {r['ticks'] + r['missed']}"
+                    + (f" (cyclictest: {ctm['missed']} of {ctm['samples'] + ctm['missed']})" if ctm else "")))
     r = loop.get("1000")
     if r:
+        ctm = r["cyclictest"]
+        ct_text = ""
+        if ctm:
+            ct_text = f" (cyclictest: {100 * ctm['missed'] / (ctm['samples'] + ctm['missed']):.3f} %)"
         out.append(("1 kHz: <= 0.1 % missed deadlines", r["missed_fraction"] <= 0.001,
-                    f"{100 * r['missed_fraction']:.3f} % ({r['missed']} of {r['ticks'] + r['missed']})"))
+                    f"{100 * r['missed_fraction']:.3f} % ({r['missed']} of {r['ticks'] + r['missed']})" + ct_text))
     ls = res.get("lockstep")
     if ls:
         out.append((f"lockstep mission ({ls['sim_s']:.0f} s simulated): 0 garbage collections",

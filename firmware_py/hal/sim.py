@@ -107,6 +107,7 @@ class SimLink:
         self.wall = wall
         self.on_tick = None            # callable(t_s, dt_s, wall_s): a new state in lockstep
         self.on_reset = None           # callable(t_s): vehicle time went backwards
+        self.on_first_state = None     # callable(): the very first state is in core.state (before its tick)
         self.stamp_us = 0              # time_usec of the state being answered
         self.last_rx_wall = -math.inf  # wall time of the last new or repeated state
         self.counters = {"odometry": 0, "heartbeat": 0, "other": 0, "bad_state": 0, "sent": 0, "dup_answers": 0}
@@ -239,6 +240,8 @@ class SimLink:
         else:
             health.plant_seen = True
             self.notify(mavlink.MAV_SEVERITY_INFO, "plant link up")
+            if self.on_first_state is not None:
+                self.on_first_state()
 
     # --- send ---------------------------------------------------------------------------------------------
     def output_allowed(self) -> bool:

@@ -27,10 +27,10 @@ def test_signal_zero_thrust_last_statustext_table_exit_0(spawn, sig):
         assert hb is not None, fw.output()
         assert hb.type == mavlink.MAV_TYPE_SUBMARINE and hb.base_mode & ARMED
         gcs.wait_heartbeat(timeout_s=10)
-        # 5 m west of and 2 m above the hold point entered at start (the origin): the hold pushes
+        # the hold is taken at the first state (x = 0, 3 m down); then the vehicle is 5 m west, 2 m higher
         replies = []
         for k in range(5):
-            plant.odometry(k * 20_000, x=-5.0, z=-2.0)
+            plant.odometry(k * 20_000, x=0.0 if k == 0 else -5.0, z=3.0 if k == 0 else 1.0)
             r = plant.recv(timeout_s=5)
             assert r is not None and r.time_usec == k * 20_000
             replies.append(r)
