@@ -25,7 +25,7 @@ from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
-from gcs.missions import FORMATS, Home, MissionFileError, load_mission, save_mission, frame_name
+from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
 from gcs.tlog import Recorder
 
 PROG = "auv-gcs"
