@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink import mavutil
 
-from gcs.geo import ned_from_global
+from firmware_py.geo import ned_from_global
 from gcs.tlog import read_tlog, vehicle_time_ms
 
 __all__ = ["Flight", "load_flight", "summarize", "conclusions", "LIMITS", "LOOP_NAMES"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from gcs.geo import global_from_ned, ned_from_global
+from firmware_py.geo import global_from_ned, ned_from_global
 
 __all__ = ["MissionItem", "Mission", "Home", "MissionFileError", "FRAME_GLOBAL", "FRAME_LOCAL_NED",
            "FRAME_GLOBAL_RELATIVE_ALT", "GLOBAL_FRAMES", "CMD_NAV_WAYPOINT", "frame_name"]
