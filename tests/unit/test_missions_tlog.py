@@ -15,7 +15,7 @@ import pytest
 import gcs  # noqa: F401
 from pymavlink import mavutil
 
-from gcs.geo import global_from_ned
+from firmware_py.geo import global_from_ned
 from gcs.plot import plot_tlogs
 from gcs.summary import conclusions, load_flight, summarize
 from gcs.tlog import CSV_COLUMNS, Recorder, read_tlog
