@@ -252,7 +252,10 @@ class Firmware:
             self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING
 
     def _first_state(self) -> None:
-        """``--mode`` once more with the vehicle's real state: a hold holds where the vehicle is, not at home."""
+        """The first plant state: vehicle-paced tasks start from its time (the plant may not start at 0), and
+        ``--mode`` is entered once more with the real state (a hold holds where the vehicle is, not at home)."""
+        if self.lockstep:
+            self.sched.rebase(self.core.state.time_us * 1e-6)
         if self._start_mode is not None and self.core.mode == self._start_mode:
             self.core.set_mode(self._start_mode)
 

@@ -23,6 +23,11 @@ def commands_per_s(plant: ScriptedPlant, seconds: float) -> float:
     return n / seconds
 
 
+def loop_hz(gcs: VehicleClient) -> float:
+    """The next LOOP_HZ NAMED_VALUE_FLOAT (ticks per wall second over the last 1 s window)."""
+    return gcs.wait("NAMED_VALUE_FLOAT", 3, "LOOP_HZ", cond=lambda m: m.name == "LOOP_HZ").value
+
+
 def test_loop_rate_param_changes_the_running_loop(spawn):
     plant = ScriptedPlant()
     gcs_port = free_udp_port()
@@ -33,9 +38,12 @@ def test_loop_rate_param_changes_the_running_loop(spawn):
         gcs.wait_heartbeat(timeout_s=10)
         assert gcs.param_get("LOOP_RATE")[0] == 20.0
         assert 14 <= commands_per_s(plant, 1.5) <= 22
+        assert 14 <= loop_hz(gcs) <= 22                  # what the 1 Hz timing report tells the ground station
         assert gcs.param_set("LOOP_RATE", 80.0) == 80.0
         commands_per_s(plant, 0.2)                      # the change lands between two ticks
         assert 60 <= commands_per_s(plant, 1.5) <= 85
+        gcs.wait("NAMED_VALUE_FLOAT", 3, "a report", cond=lambda m: m.name == "LOOP_HZ")   # a window of both rates
+        assert 60 <= loop_hz(gcs) <= 85
         with pytest.raises(LinkError):
             gcs.param_set("LOOP_RATE", 5000.0)          # out of range: refused
         assert gcs.param_get("LOOP_RATE")[0] == 80.0
