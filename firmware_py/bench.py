@@ -41,7 +41,7 @@ class PlainNumpyCore(AutopilotCore):
     """The same step as ``AutopilotCore.step`` in AUTO, written the plain numpy way (allocating per step).
 
     Same parameters, gains, slow path and guidance state; the hot step builds arrays, uses ``@``, ``np.clip``,
-    ``np.linalg.norm``, ``np.where``. It reproduces the core's thrusts (tests/unit/test_bench.py) and exists to
+    ``np.linalg.norm``, ``np.where`` (scalar trigonometry through ``math``, as one would write it). It reproduces the core's thrusts (tests/unit/test_bench.py) and exists to
     show what the preallocated, plain-float step saves.
     """
 
@@ -165,16 +165,16 @@ class PlainNumpyCore(AutopilotCore):
                 out = (0.0, g.psi_hold, 0.0, float(wp[2]), g.sk_brake)
             else:
                 dkf = max(d - r + g.sk_hyst, 0.0)
-                out = (g.k_u * np.arcsin(dkf / (dkf + g.k_s)) * 2.0 / np.pi, np.arctan2(delta[1], delta[0]),
-                       np.clip(-np.arctan2(wp[2] - s[2], d), -g.theta_max, g.theta_max), float(wp[2]), True)
+                out = (g.k_u * math.asin(dkf / (dkf + g.k_s)) * 2.0 / math.pi, math.atan2(delta[1], delta[0]),
+                       np.clip(-math.atan2(wp[2] - s[2], d), -g.theta_max, g.theta_max), float(wp[2]), True)
             if not g.complete:
                 g.hold_left_s -= dt_s
                 if g.hold_left_s <= 0.0:
                     g.holding = False
                     g._advance(i)
         else:
-            out = (g.k_u * np.arcsin(d / (d + g.k_s)) * 2.0 / np.pi, np.arctan2(delta[1], delta[0]),
-                   np.clip(-np.arctan2(wp[2] - s[2], d), -g.theta_max, g.theta_max), float(wp[2]), True)
+            out = (g.k_u * math.asin(d / (d + g.k_s)) * 2.0 / math.pi, math.atan2(delta[1], delta[0]),
+                   np.clip(-math.atan2(wp[2] - s[2], d), -g.theta_max, g.theta_max), float(wp[2]), True)
         sp = self.setpoint
         sp.u_d, sp.psi_r, sp.theta_r, sp.z_r = (float(v) for v in out[:4])
         sp.speed_active = bool(out[4])

@@ -304,7 +304,7 @@ class AutopilotCore:
         # NaN guard: a non-finite state or dt never reaches the thrusters
         s = (st.x + st.y + st.z + st.phi + st.theta + st.psi + st.u + st.v + st.w + st.p + st.q + st.r
              + dt_s)
-        if not math.isfinite(s):
+        if s - s != 0.0:               # inf - inf and nan - nan are nan: a non-finite input (no call)
             self.fault = True
             self.fault_count += 1
             self._stop()
@@ -316,7 +316,8 @@ class AutopilotCore:
         ctl = self._ctl
         w = self.wrench
         ctl.update(st, self.setpoint, w)
-        if not math.isfinite(w.tau1 + w.tau3 + w.tau5 + w.tau6):
+        s = w.tau1 + w.tau3 + w.tau5 + w.tau6
+        if s - s != 0.0:
             self.fault = True
             self.fault_count += 1
             self._stop()

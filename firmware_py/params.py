@@ -280,7 +280,7 @@ CORE_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("CTL_Z_TRIM", 0.0, "N", -500.0, 500.0, "Heave feed-forward against residual buoyancy (positive down)"),
     ParamDef("CTL_U_FF", 24.7, "N s/m", 0.0, 1000.0, "LQR surge trim: tau1_0 = CTL_U_FF x u_d (eq. 9 steady state)"),
     ParamDef("CTL_DT_MAX", 0.2, "s", 0.001, 10.0, "Longest step the integrators accept (a longer dt is clamped)"),
-    # PID gains (defaults from the gains file given to build_default_table)
+    # PID gains: the defaults here are placeholders; build_default_table takes them from the gains file
     ParamDef("PID_SPD_KP", 136.0, "N s/m", 0.0, 1e5, "Speed PI proportional gain (eq. 10)"),
     ParamDef("PID_SPD_KI", 7.4, "N/m", 0.0, 1e5, "Speed PI integral gain (eq. 10)"),
     ParamDef("PID_SPD_KB", 1.0, "1/s", 0.0, 50.0, "Speed PI back-calculation gain (anti-windup)"),
@@ -315,9 +315,12 @@ def build_default_table(gains=None) -> ParamTable:
     Parameters
     ----------
     gains : firmware_py.gains.Gains, optional
-        When given, its PID gains become the defaults of the ``PID_*`` parameters (the gains file is the
-        first layer: defaults <- gains file <- parameter file <- command line).
+        Its PID gains become the defaults of the ``PID_*`` parameters (the gains file is the first layer:
+        defaults <- gains file <- parameter file <- command line); None: the packaged gains file.
     """
+    if gains is None:
+        from firmware_py.gains import load_gains
+        gains = load_gains()
     defs = list(CORE_PARAMS)
     if gains is not None:
         by_name = {d.name: i for i, d in enumerate(defs)}

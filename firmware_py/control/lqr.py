@@ -85,7 +85,8 @@ class LqrController:
         q = st.q
         iu = self.iu
         ith = self.ith
-        if not math.isfinite(eu + eth + ez + ww + q + iu + ith):
+        s = eu + eth + ez + ww + q + iu + ith
+        if s - s != 0.0:               # non-finite (nan - nan and inf - inf are nan)
             w.tau1 = w.tau3 = w.tau5 = w.tau6 = 0.0
             return
         self._eu = eu

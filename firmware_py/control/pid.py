@@ -52,7 +52,8 @@ class Pid:
 
         A non-finite input returns 0 and leaves the state untouched.
         """
-        if not math.isfinite(err + err_rate + ff):
+        s = err + err_rate + ff
+        if s - s != 0.0:                 # non-finite input (nan - nan and inf - inf are nan; no call)
             self.err = 0.0
             self.demand = 0.0
             self.out = 0.0
@@ -75,7 +76,7 @@ class Pid:
         thrusters produced for this loop's mode; with no saturation it equals the demand and the
         back-calculation term is zero. A loop with ki = 0 has no integrator.
         """
-        if dt_s <= 0.0 or self.ki == 0.0 or not math.isfinite(achieved):
+        if dt_s <= 0.0 or self.ki == 0.0 or achieved - achieved != 0.0:
             return                   # a P/PD loop keeps i = 0
         e_i = self.ki * self.err
         if (sat_pos and e_i > 0.0) or (sat_neg and e_i < 0.0):

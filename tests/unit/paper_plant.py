@@ -174,3 +174,17 @@ def _cached(controller: str, plant: str, params: tuple) -> Flight:
 def fly_table1(controller: str, plant: str = "paper", **params) -> Flight:
     """Table 1 flown by the core with the packaged gains and default parameters (overridden by ``params``)."""
     return _cached(controller, plant, tuple(sorted(params.items())))
+
+
+def _main() -> None:
+    """Print the Table 1 figures quoted in docs/guidance.md: ``python -m tests.unit.paper_plant``."""
+    print(f"{'plant':<6} {'ctl':<4} {'mission s':>9} {'overshoot m (beta / 0)':>23} {'pitch deg':>9} {'thrust N':>14}")
+    for plant in ("paper", "sitl"):
+        for ctl in ("pid", "lqr"):
+            f, f0 = fly_table1(ctl, plant), fly_table1(ctl, plant, ALLOC_BETA=0.0)
+            print(f"{plant:<6} {ctl:<4} {f.mission_time_s:>9.1f} {f.overshoot_m():>11.2f} / {f0.overshoot_m():<9.2f}"
+                  f" {f.max_abs_pitch_deg:>9.1f} {f.min_thrust_n:>6.0f} .. {f.max_thrust_n:<4.0f}")
+
+
+if __name__ == "__main__":
+    _main()

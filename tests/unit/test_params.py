@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -142,3 +143,18 @@ def test_load_toml_errors_name_file_line_key_and_change_nothing(tmp_path, text, 
 def test_load_toml_missing_file_is_a_param_error(tmp_path):
     with pytest.raises(ParamError, match="cannot read"):
         small_table().load_toml(tmp_path / "nope.toml")
+
+
+def test_docs_list_every_core_parameter_with_its_default():
+    text = (Path(__file__).resolve().parents[2] / "docs" / "control.md").read_text()
+    rows = {ln.split("|")[1].strip().strip("`"): [c.strip() for c in ln.split("|")[2:-1]]
+            for ln in text.splitlines() if ln.startswith("| `")}
+    from_gains = {p for p, _loop, _key in PID_PARAM_MAP}
+    for d in CORE_PARAMS:
+        assert d.name in rows, d.name
+        default, units = rows[d.name][0], rows[d.name][1]
+        if d.name in from_gains:
+            assert default == "gains file", d.name
+        else:
+            assert float(default) == d.default, d.name
+        assert units == d.units, d.name
