@@ -24,7 +24,9 @@ def commands_per_s(plant: ScriptedPlant, seconds: float) -> float:
 
 
 def loop_hz(gcs: VehicleClient) -> float:
-    """The next LOOP_HZ NAMED_VALUE_FLOAT (ticks per wall second over the last 1 s window)."""
+    """The next fresh LOOP_HZ NAMED_VALUE_FLOAT (ticks per wall second over the last 1 s window)."""
+    while gcs.pump(0.0) is not None:        # what queued up while the test was counting is stale
+        pass
     return gcs.wait("NAMED_VALUE_FLOAT", 3, "LOOP_HZ", cond=lambda m: m.name == "LOOP_HZ").value
 
 
@@ -42,7 +44,6 @@ def test_loop_rate_param_changes_the_running_loop(spawn):
         assert gcs.param_set("LOOP_RATE", 80.0) == 80.0
         commands_per_s(plant, 0.2)                      # the change lands between two ticks
         assert 60 <= commands_per_s(plant, 1.5) <= 85
-        gcs.wait("NAMED_VALUE_FLOAT", 3, "a report", cond=lambda m: m.name == "LOOP_HZ")   # a window of both rates
         assert 60 <= loop_hz(gcs) <= 85
         with pytest.raises(LinkError):
             gcs.param_set("LOOP_RATE", 5000.0)          # out of range: refused
