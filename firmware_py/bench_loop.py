@@ -29,7 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "targets", "run_parts", "main"]
+__all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
+           "run_parts", "main"]
 
 PY = sys.executable
 RATES = (50, 100, 1000)
@@ -81,12 +82,8 @@ class _Child:
 
 
 # --- cyclictest ---------------------------------------------------------------------------------------------
-def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> dict | None:
-    """cyclictest at ``interval_us`` for ``seconds``: p50/p99/p99.9/max latency, us; None if not installed.
-
-    ``late_samples`` counts samples later than one interval (the firmware's ``slips``), ``missed`` the deadlines
-    they skipped (the firmware's ``missed``).
-    """
+def cyclictest_args(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> list[str] | None:
+    """The cyclictest command line for ``seconds`` at ``interval_us`` (histogram to 100 ms); None if absent."""
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
@@ -94,10 +91,11 @@ def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int 
     args = [exe, "-q", "-m", "-p", str(priority), "-i", str(int(interval_us)), "-l", str(loops), "-h", "100000"]
     if cpu is not None:
         args += ["-a", str(cpu)]
-    try:
-        out = subprocess.run(args, capture_output=True, text=True, timeout=seconds * 3 + 30).stdout
-    except (subprocess.TimeoutExpired, OSError):
-        return None
+    return args
+
+
+def parse_cyclictest(out: str, interval_us: int) -> dict | None:
+    """p50/p99/p99.9/max latency (us), late samples and missed deadlines from cyclictest's histogram output."""
     hist = {}
     overflow = 0
     max_us = 0.0
@@ -127,6 +125,22 @@ def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int 
 
     return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
             **_late(hist, overflow, interval_us), "hist": hist, "overflow": overflow}
+
+
+def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> dict | None:
+    """cyclictest at ``interval_us`` for ``seconds``: p50/p99/p99.9/max latency, us; None if not installed.
+
+    ``late_samples`` counts samples later than one interval (the firmware's ``slips``), ``missed`` the deadlines
+    they skipped (the firmware's ``missed``).
+    """
+    args = cyclictest_args(interval_us, seconds, cpu, priority)
+    if args is None:
+        return None
+    try:
+        out = subprocess.run(args, capture_output=True, text=True, timeout=seconds * 3 + 30).stdout
+    except (subprocess.TimeoutExpired, OSError):
+        return None
+    return parse_cyclictest(out, interval_us)
 
 
 def _late(hist: dict[int, int], overflow: int, interval_us: int) -> dict:

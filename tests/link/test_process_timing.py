@@ -3,7 +3,8 @@
 - wall-clock mode at 50 Hz for 10 s against the real-time plant: no drift (every tick within one period of
   t0 + k T, and as many deadlines as the wall time holds), no burst after an injected stall (the process is
   stopped for 150 ms: a slip is counted, no catch-up ticks, the grid kept), p99 wake-up lateness < 2 ms (or,
-  on a host that delays even cyclictest more than that, within twice cyclictest's p99 measured right after);
+  on a host that delays even cyclictest more than that, within twice the p99 of a cyclictest running beside it
+  on the same CPU at a lower priority);
 - a lockstep mission: no garbage collection at all, and the resident set does not grow.
 """
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pytest
 
 from pymavlink import mavutil
 
-from firmware_py.bench_loop import cyclictest
+from firmware_py.bench_loop import cyclictest_args, parse_cyclictest
 from gcs.client import VehicleClient
 from gcs.missions import load_mission, table1_path
 from gcs.missions.model import Home
@@ -43,8 +44,14 @@ def test_wall_clock_loop_no_drift_no_burst_after_stall(spawn, tmp_path):
                              "--perf-json", str(report)), name="fw")
     assert wait_until(lambda: "plant link up" in fw.output(), 20), fw.output()
     t_up = time.monotonic()
-    # stop the whole process for 150 ms (7.5 periods), halfway through
-    assert not wait_until(lambda: not fw.alive(), RUN_S / 2 - (t_up - time.monotonic()) - 2.0)
+    # the yardstick, in the same seconds on the same CPU: cyclictest at 1 kHz one priority step below the loop
+    # (so it never delays the loop; the loop's own busy time shows in it as a few hundred us at most)
+    ct_args = cyclictest_args(1000, RUN_S - 3.0, cpu, priority=40)
+    ct = spawn(ct_args, name="cyclictest") if ct_args else None
+    # stop the whole process for 150 ms (7.5 periods), about halfway through its run (a point in time, not an
+    # event: sleeping is the way to get there)
+    time.sleep(max(0.0, t_up + RUN_S / 2 - 1.0 - time.monotonic()))
+    assert fw.alive(), fw.output()
     os.kill(fw.pid, signal.SIGSTOP)
     t_stop = time.monotonic()
     while time.monotonic() - t_stop < STALL_S:     # the stall is the thing under test: it must last this long
@@ -83,13 +90,15 @@ def test_wall_clock_loop_no_drift_no_burst_after_stall(spawn, tmp_path):
             j += 1
         crowd = max(crowd, i - j + 1)
     assert crowd <= 4, crowd
-    # wake-up lateness: < 2 ms, unless the machine itself cannot wake a C program that fast right now (a host
-    # that steals its guests' CPUs): then within twice what cyclictest gets on the same CPU just after
+    # wake-up lateness: < 2 ms, unless the machine itself could not wake a C program that fast in those seconds
+    # (a host that steals its guests' CPUs): then within twice what cyclictest got beside it
     bound = 2000.0
-    ref = cyclictest(int(T * 1e6), 3.0, cpu)
-    if ref is not None:
+    ref = None
+    if ct is not None:
+        assert ct.popen.wait(30) == 0
+        ref = parse_cyclictest(ct.log_path.read_text(), 1000)
         bound = max(bound, 2.0 * ref["p99_us"])
-    assert d["wake_p99_us"] < bound, (d["wake_p99_us"], ref)
+    assert d["wake_p99_us"] < bound, (d["wake_p99_us"], ref and {k: ref[k] for k in ("p50_us", "p99_us", "max_us")})
     assert d["gc_collections"] == 0
 
 
