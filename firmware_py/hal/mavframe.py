@@ -12,7 +12,6 @@ pymavlink's generated common dialect, so frames are exactly what pymavlink would
 """
 from __future__ import annotations
 
-import struct
 
 import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
 from fastcrc import crc16
