@@ -1,7 +1,6 @@
 """``python -m firmware_py`` refuses bad arguments and files with one line naming the problem, exit code 2."""
 from __future__ import annotations
 
-
 from tests.conftest import PYTHON
 
 FW = [PYTHON, "-m", "firmware_py"]
