@@ -8,7 +8,7 @@
   Lockstep (default): one tick per new plant stamp, no sleeping, the socket is waited on with a short timeout.
   Real time (``--realtime``): absolute deadlines on the monotonic clock, sleep then spin.
 - SIGINT/SIGTERM: thrust to zero (a zero HIL_ACTUATOR_CONTROLS, disarmed), a last STATUSTEXT, the timing table
-  (``--perf``), exit 0. A bad argument or file: one line on stderr, exit 2.
+  (also on other exits with ``--perf``), exit 0. A bad argument or file: one line on stderr, exit 2.
 """
 from __future__ import annotations
 
@@ -67,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", metavar="MODE",
                    help="flight mode at start (entered again at the first plant state, so that a hold holds where "
                         "the vehicle is): " + ", ".join(MODE_NAMES) + " or its ArduSub number")
-    p.add_argument("--perf", action="store_true", help="print the timing table on exit")
+    p.add_argument("--perf", action="store_true",
+                   help="print the timing table on any exit (a SIGINT or SIGTERM always prints it)")
     p.add_argument("--perf-json", metavar="FILE",
                    help="write every timing figure, CPU use, RSS growth and link counters as JSON on exit")
     p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N (skipped if not permitted)")
@@ -389,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
         fw.run()
     finally:
         fw.shutdown()
-        if args.perf:
+        if args.perf or fw.stop_reason in ("SIGINT", "SIGTERM"):
             print(fw.perf.table(), flush=True)
         if args.perf_json:
             try:

@@ -22,7 +22,7 @@ def test_signal_zero_thrust_last_statustext_table_exit_0(spawn, sig):
     gcs_port = free_udp_port()
     gcs = VehicleClient(f"udpin:127.0.0.1:{gcs_port}")
     try:
-        fw = spawn(firmware_args(plant.port, gcs_port, "--arm", "--mode", "POSHOLD", "--perf"), name="fw")
+        fw = spawn(firmware_args(plant.port, gcs_port, "--arm", "--mode", "POSHOLD"), name="fw")   # no --perf
         hb = plant.recv(timeout_s=20, type_="HEARTBEAT")      # udpout: the firmware speaks first
         assert hb is not None, fw.output()
         assert hb.type == mavlink.MAV_TYPE_SUBMARINE and hb.base_mode & ARMED

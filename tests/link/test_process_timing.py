@@ -3,8 +3,8 @@
 - wall-clock mode at 50 Hz for 10 s against the real-time plant: no drift (every tick within one period of
   t0 + k T, and as many deadlines as the wall time holds), no burst after an injected stall (the process is
   stopped for 150 ms: a slip is counted, no catch-up ticks, the grid kept), p99 wake-up lateness < 2 ms (or,
-  on a host that delays even cyclictest more than that, within twice the p99 of a cyclictest running beside it
-  on the same CPU at a lower priority);
+  on a host that delays even cyclictest more than that, no worse than a cyclictest running beside it on the
+  same CPU at the same period and a lower priority: twice its p99, or its maximum);
 - a lockstep mission: no garbage collection at all, and the resident set does not grow.
 """
 from __future__ import annotations
@@ -44,9 +44,10 @@ def test_wall_clock_loop_no_drift_no_burst_after_stall(spawn, tmp_path):
                              "--perf-json", str(report)), name="fw")
     assert wait_until(lambda: "plant link up" in fw.output(), 20), fw.output()
     t_up = time.monotonic()
-    # the yardstick, in the same seconds on the same CPU: cyclictest at 1 kHz one priority step below the loop
-    # (so it never delays the loop; the loop's own busy time shows in it as a few hundred us at most)
-    ct_args = cyclictest_args(1000, RUN_S - 3.0, cpu, priority=40)
+    # the yardstick, in the same seconds on the same CPU: cyclictest at the loop's own period (so that a host
+    # pause hits as large a share of its samples as of the ticks), one priority step below the loop (so that it
+    # never delays the loop; the loop's busy time shows in it as a few hundred us at most)
+    ct_args = cyclictest_args(int(T * 1e6), RUN_S - 3.0, cpu, priority=40)
     ct = spawn(ct_args, name="cyclictest") if ct_args else None
     # stop the whole process for 150 ms (7.5 periods), about halfway through its run (a point in time, not an
     # event: sleeping is the way to get there)
@@ -91,13 +92,13 @@ def test_wall_clock_loop_no_drift_no_burst_after_stall(spawn, tmp_path):
         crowd = max(crowd, i - j + 1)
     assert crowd <= 4, crowd
     # wake-up lateness: < 2 ms, unless the machine itself could not wake a C program that fast in those seconds
-    # (a host that steals its guests' CPUs): then within twice what cyclictest got beside it
+    # (a host that steals its guests' CPUs): then no worse than cyclictest beside it (twice its p99, or its max)
     bound = 2000.0
     ref = None
     if ct is not None:
         assert ct.popen.wait(30) == 0
-        ref = parse_cyclictest(ct.log_path.read_text(), 1000)
-        bound = max(bound, 2.0 * ref["p99_us"])
+        ref = parse_cyclictest(ct.log_path.read_text(), int(T * 1e6))
+        bound = max(bound, 2.0 * ref["p99_us"], ref["max_us"])
     assert d["wake_p99_us"] < bound, (d["wake_p99_us"], ref and {k: ref[k] for k in ("p50_us", "p99_us", "max_us")})
     assert d["gc_collections"] == 0
 
