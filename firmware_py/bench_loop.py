@@ -26,6 +26,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 __all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
@@ -302,16 +303,48 @@ def _lockstep_once(controller: str, sim_s: float, workdir: Path, cpu: int | None
             "control_avg_us": d["tasks"][0]["avg_us"], "gcs_link_avg_us": d["tasks"][1]["avg_us"]}
 
 
-def lockstep_part(sim_s: float = 600.0, workdir: Path | None = None) -> dict:
-    """Table 1 in lockstep for PID and LQR (``sim_s`` simulated seconds each; 600 s = the 10-minute mission)."""
+def _idlest_cpu(sample_s: float = 0.5) -> int | None:
+    """The CPU (of those this process may use) with the most idle time over ``sample_s``; None if unknown."""
     cpus = _cpus()
-    cpu = cpus[-1] if cpus else None
+    if not cpus:
+        return None
+
+    def idle() -> dict[int, int]:
+        out = {}
+        try:
+            with open("/proc/stat") as f:
+                for line in f:
+                    m = re.match(r"^cpu(\d+)\s+(.*)", line)
+                    if m:
+                        v = [int(x) for x in m.group(2).split()]
+                        out[int(m.group(1))] = v[3] + v[4]          # idle + iowait
+        except OSError:
+            pass
+        return out
+
+    a = idle()
+    time.sleep(sample_s)
+    b = idle()
+    known = [c for c in cpus if c in a and c in b]
+    return max(known, key=lambda c: b[c] - a[c]) if known else cpus[0]
+
+
+def lockstep_part(sim_s: float = 600.0, workdir: Path | None = None) -> dict:
+    """Table 1 in lockstep for PID and LQR (``sim_s`` simulated seconds each; 600 s = the 10-minute mission).
+
+    Plant and firmware share one CPU, the idlest at the start (a lockstep pair spends its time waking the other
+    side, which is cheapest on one CPU); one more PID run with both left to the kernel's scheduler is reported as
+    ``realtime_factor_unpinned`` (on a host whose other load comes and goes either can win).
+    """
     runs = {}
     with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
         wd = Path(workdir or tmp)
+        cpu = _idlest_cpu()
         for ctl in ("pid", "lqr"):
             runs[ctl] = _lockstep_once(ctl, sim_s, wd, cpu)
+        free = _lockstep_once("pid", sim_s, wd, None)
     return {"realtime_factor": {c: r["realtime_factor"] for c, r in runs.items()},
+            "realtime_factor_unpinned": free["realtime_factor"], "cpu": cpu,
             "latency_p50_us": max(r["latency_p50_us"] for r in runs.values()),
             "latency_p99_us": max(r["latency_p99_us"] for r in runs.values()),
             "gc_collections": sum(r["gc_collections"] for r in runs.values()),
@@ -385,6 +418,8 @@ def format_table(res: dict) -> str:
                          f"p50 {r['latency_p50_us']:.0f} us p99 {r['latency_p99_us']:.0f} us, {r['gc_collections']} gc, "
                          f"RSS +{r['rss_growth_kib']} KiB, plant link {r['plant_link_msgs_per_s']:.0f} msg/s, "
                          f"GCS link {r['gcs_link_msgs_per_s']:.0f} msg/s")
+        lines.append(f"lockstep pid, plant and firmware not pinned: {ls['realtime_factor_unpinned']:.1f}x "
+                     f"(the runs above share CPU {ls['cpu']})")
     if "plant_rk4_steps_per_s" in res:
         lines.append(f"plant RK4: {res['plant_rk4_steps_per_s']:.0f} steps/s")
     for name, met, fig in targets(res):
