@@ -36,7 +36,7 @@ from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
 from gcs.tlog import Recorder
 
-__all__ = ["main", "Child", "Launcher", "DEFAULT_HOME"]
+__all__ = ["main", "Child", "Launcher", "DEFAULT_HOME", "build_parser", "vehicle_args"]
 
 PROG = "auv-sim"
 DEFAULT_HOME = Home(38.40, -9.30, 0.0)    # off Cascais, Portugal: open water, documented in docs/simulation.md
@@ -160,8 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="plant and autopilot on the wall clock")
-    pace.add_argument("--speedup", type=float, default=0.0, metavar="N",
-                      help="lockstep pace cap: 0 = as fast as possible (default), 1 = real time")
+    pace.add_argument("--speedup", type=float, default=None, metavar="N",
+                      help="lockstep pace cap: 0 = as fast as possible (default), 1 = real time "
+                           "(default with --no-mission)")
     p.add_argument("--home", metavar="LAT,LON", help="vehicle home (default: the mission's, else 38.40,-9.30)")
     p.add_argument("--station-keep", type=float, default=60.0, metavar="S", help="station keeping time (vehicle s)")
     p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up a run after S vehicle seconds")
@@ -207,6 +208,8 @@ def _validate(a) -> None:
             float(val)
         except ValueError:
             raise UsageError(f"--param {name}: {val!r} is not a number") from None
+    if a.speedup is None:       # a vehicle left to an external ground station runs at real-time pace
+        a.speedup = 1.0 if a.no_mission else 0.0
     if not 1 <= a.gcs_port <= 65535:
         raise UsageError(f"--gcs-port: {a.gcs_port} is not a UDP port")
     a.mission_obj = None if a.no_mission else load_mission(a.mission or table1_path())
@@ -230,10 +233,9 @@ def _cpu(a) -> int | None:
     return cpus[-1] if len(cpus) >= 2 else None
 
 
-def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str) -> None:
+def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int | None) -> tuple[list, list]:
+    """The plant's and the autopilot's command lines for one run (``run`` None: ``--no-mission``)."""
     py = sys.executable
-    sim_port = free_udp_port()
-    tag = run.name if run else "vehicle"
     sitl = [py, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{sim_port}", "--heading-deg", repr(a.heading_deg)]
     fw = [py, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{sim_port}", "--gcs", gcs_url,
           "--home", f"{a.home_obj.lat_deg!r},{a.home_obj.lon_deg!r}"]
@@ -245,7 +247,6 @@ def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_ur
     if a.rate is not None:
         sitl += ["--rate", repr(a.rate)]
         fw += ["--rate", repr(a.rate)]
-    cpu = _cpu(a)
     if cpu is not None:
         sitl += ["--cpu", str(cpu)]
         fw += ["--cpu", str(cpu)]
@@ -253,6 +254,12 @@ def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_ur
         fw += ["--controller", run.controller]
     for p in (run.params if run else []) + a.param:
         fw += ["--param", p]
+    return sitl, fw
+
+
+def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str) -> None:
+    tag = run.name if run else "vehicle"
+    sitl, fw = vehicle_args(a, run, free_udp_port(), gcs_url, _cpu(a))
     ps = launcher.start("sitl", sitl, out / f"sitl-{tag}.log")
     pf = launcher.start("firmware", fw, out / f"firmware-{tag}.log")
     print(f"[{tag}] started sitl pid {ps.pid}, firmware pid {pf.pid} (logs {ps.log_path}, {pf.log_path})", flush=True)
@@ -346,7 +353,9 @@ def _no_mission(a) -> int:
     url = f"udpout:127.0.0.1:{a.gcs_port}"
     try:
         _start_vehicle(launcher, a, None, out, url)
-        print(f"{PROG}: vehicle started: home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
+        pace = "on the wall clock" if a.realtime else \
+            ("lockstep as fast as possible" if a.speedup == 0 else f"lockstep at {a.speedup:g}x real time")
+        print(f"{PROG}: vehicle started ({pace}): home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
               f"sends to UDP 127.0.0.1:{a.gcs_port}")
         print(f"  connect QGroundControl (UDP, port {a.gcs_port}) or: mavproxy.py --master=udpin:127.0.0.1:{a.gcs_port}")
         print(f"  logs in {out}; Ctrl-C to stop")
