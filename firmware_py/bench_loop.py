@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from firmware_py.cpu import allowed_cpus, idlest_cpu
+
 __all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
            "run_parts", "main"]
 
@@ -41,13 +43,6 @@ def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _cpus() -> list[int]:
-    try:
-        return sorted(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return []
 
 
 class _Child:
@@ -235,7 +230,7 @@ def loop_part(seconds: float = 20.0, rates=RATES, chunks: int = 4, workdir: Path
     pieces (loop, cyclictest, loop, cyclictest, ...) of ``seconds / chunks`` each, and each side's pieces are
     added up: both see the same weather.
     """
-    cpus = _cpus()
+    cpus = allowed_cpus()
     fw_cpu = cpus[-1] if cpus else None
     plant_cpu = cpus[0] if len(cpus) > 1 else None
     piece = seconds / chunks
@@ -303,32 +298,6 @@ def _lockstep_once(controller: str, sim_s: float, workdir: Path, cpu: int | None
             "control_avg_us": d["tasks"][0]["avg_us"], "gcs_link_avg_us": d["tasks"][1]["avg_us"]}
 
 
-def _idlest_cpu(sample_s: float = 0.5) -> int | None:
-    """The CPU (of those this process may use) with the most idle time over ``sample_s``; None if unknown."""
-    cpus = _cpus()
-    if not cpus:
-        return None
-
-    def idle() -> dict[int, int]:
-        out = {}
-        try:
-            with open("/proc/stat") as f:
-                for line in f:
-                    m = re.match(r"^cpu(\d+)\s+(.*)", line)
-                    if m:
-                        v = [int(x) for x in m.group(2).split()]
-                        out[int(m.group(1))] = v[3] + v[4]          # idle + iowait
-        except OSError:
-            pass
-        return out
-
-    a = idle()
-    time.sleep(sample_s)
-    b = idle()
-    known = [c for c in cpus if c in a and c in b]
-    return max(known, key=lambda c: b[c] - a[c]) if known else cpus[0]
-
-
 def lockstep_part(sim_s: float = 600.0, workdir: Path | None = None) -> dict:
     """Table 1 in lockstep for PID and LQR (``sim_s`` simulated seconds each; 600 s = the 10-minute mission).
 
@@ -339,7 +308,7 @@ def lockstep_part(sim_s: float = 600.0, workdir: Path | None = None) -> dict:
     runs = {}
     with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
         wd = Path(workdir or tmp)
-        cpu = _idlest_cpu()
+        cpu = idlest_cpu(0.5)
         for ctl in ("pid", "lqr"):
             runs[ctl] = _lockstep_once(ctl, sim_s, wd, cpu)
         free = _lockstep_once("pid", sim_s, wd, None)

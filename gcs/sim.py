@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
+from firmware_py.cpu import allowed_cpus, idlest_cpu
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -175,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
     p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
     p.add_argument("--cpu", type=int, default=None, metavar="N",
-                   help="pin plant and autopilot to CPU N (default: the last CPU, when there are 2 or more)")
+                   help="pin plant and autopilot to CPU N (default: the idlest CPU at launch, when there are 2 or more)")
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
     p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
                    help="wait this long for the vehicle's first heartbeat")
@@ -222,15 +223,12 @@ def _validate(a) -> None:
 
 
 def _cpu(a) -> int | None:
+    """The CPU for plant and autopilot: ``--cpu``, else the idlest allowed one right now (None: unpinned)."""
     if a.no_pin:
         return None
     if a.cpu is not None:
         return a.cpu
-    try:
-        cpus = sorted(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return None
-    return cpus[-1] if len(cpus) >= 2 else None
+    return idlest_cpu(0.1) if len(allowed_cpus()) >= 2 else None
 
 
 def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int | None) -> tuple[list, list]:
@@ -259,10 +257,13 @@ def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int |
 
 def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str) -> None:
     tag = run.name if run else "vehicle"
-    sitl, fw = vehicle_args(a, run, free_udp_port(), gcs_url, _cpu(a))
+    cpu = _cpu(a)
+    sitl, fw = vehicle_args(a, run, free_udp_port(), gcs_url, cpu)
     ps = launcher.start("sitl", sitl, out / f"sitl-{tag}.log")
     pf = launcher.start("firmware", fw, out / f"firmware-{tag}.log")
-    print(f"[{tag}] started sitl pid {ps.pid}, firmware pid {pf.pid} (logs {ps.log_path}, {pf.log_path})", flush=True)
+    where = "unpinned" if cpu is None else f"on CPU {cpu}"
+    print(f"[{tag}] started sitl pid {ps.pid}, firmware pid {pf.pid} {where} (logs {ps.log_path}, {pf.log_path})",
+          flush=True)
 
 
 def _wait_vehicle(client: VehicleClient, launcher: Launcher, timeout_s: float) -> None:

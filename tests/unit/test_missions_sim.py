@@ -1,9 +1,14 @@
-"""``auv-sim``'s choices before it starts anything: the pace and the CPU of the plant and the autopilot."""
+"""``auv-sim``'s choices before it starts anything: the pace and the CPU of the plant and the autopilot
+(``firmware_py.cpu``, shared with the loop benchmark)."""
 from __future__ import annotations
+
+import time
 
 import pytest
 
+from firmware_py.cpu import allowed_cpus, idle_ticks, idlest_of
 from gcs import sim
+from tests.conftest import PYTHON, wait_until
 
 
 def _args(*argv: str):
@@ -43,3 +48,44 @@ def test_an_explicit_speedup_wins(argv, speedup):
 def test_an_explicit_realtime_wins():
     sitl, fw = _pace("--no-mission", "--realtime")
     assert "--realtime" in sitl and "--realtime" in fw and "--speedup" not in sitl
+
+
+STAT = """cpu  5000 10 2000 90000 300 0 50 0 0 0
+cpu0 2500 5 1000 45000 100 0 25 0 0 0
+cpu1 2500 5 1000 45000 200 0 25 0 0 0
+intr 123456 0 0
+ctxt 987654
+"""
+
+
+def test_idle_ticks_are_idle_plus_iowait_per_cpu_without_the_total_line():
+    assert idle_ticks(STAT) == {0: 45100, 1: 45200}
+    assert idle_ticks("") == {}
+
+
+def test_the_idlest_of_the_allowed_cpus_is_the_one_whose_idle_counter_grew_most():
+    before = {0: 100, 1: 100, 2: 100}
+    after = {0: 190, 1: 110, 2: 200}
+    assert idlest_of([0, 1, 2], before, after) == 2
+    assert idlest_of([0, 1], before, after) == 0                 # CPU 2 is not allowed
+    assert idlest_of([0, 1], before, {0: 150, 1: 150}) == 0      # a tie: the lowest
+    assert idlest_of([3, 5], before, after) == 3                 # unknown to /proc/stat: the first allowed
+    assert idlest_of([], before, after) is None
+
+
+def test_auv_sim_pins_to_an_idle_cpu_not_to_a_busy_last_one(spawn):
+    cpus = allowed_cpus()
+    if len(cpus) < 2:
+        pytest.skip("needs 2 CPUs")
+    busy = cpus[-1]                       # the CPU auv-sim used to pick whatever its load
+    p = spawn([PYTHON, "-c", f"import os; os.sched_setaffinity(0, {{{busy}}}); print('spinning', flush=True)\n"
+                             "while True: pass"], name="spinner")
+    assert wait_until(lambda: "spinning" in p.output(), 10), p.output()
+    a0 = idle_ticks(open("/proc/stat").read())
+    time.sleep(0.3)                       # a sampling interval, not a wait for an event
+    a1 = idle_ticks(open("/proc/stat").read())
+    if max(a1[c] - a0[c] for c in cpus if c != busy) < 5:
+        pytest.skip("every other CPU is saturated by other load")
+    assert a1[busy] - a0[busy] <= 3, "the spinner did not keep its CPU busy"
+    assert sim._cpu(_args()) != busy
+    assert sim._cpu(_args("--cpu", str(busy))) == busy and sim._cpu(_args("--no-pin")) is None
