@@ -311,7 +311,8 @@ def fly_run(a, run: RunSpec, out: Path) -> tuple[bool, str]:
 
 def _table(summary: dict) -> str:
     hdr = f"{'run':<10} {'result':<6} {'mission s':>9} {'wps':>4} {'miss max m':>10} {'depth err m':>11} " \
-          f"{'SK s':>6} {'SK r m':>6} {'thrust N':>14} {'|pitch| deg':>11} {'overshoot m':>11} {'loop Hz':>7}"
+          f"{'SK s':>6} {'SK r m':>6} {'thrust N':>14} {'|pitch| deg':>11} {'overshoot m':>11} {'loop Hz':>7} " \
+          f"{'x real':>6} {'ticks/wall s':>12}"
     rows = [hdr, "-" * len(hdr)]
     for name, s in summary.items():
         if name == "conclusions" or not isinstance(s, dict) or "waypoints" not in s:
@@ -326,7 +327,8 @@ def _table(summary: dict) -> str:
         rows.append(f"{name:<10} {ok:<6} {_f(s['mission_time_s'], 1):>9} {len(got):>2}/{len(wps):<1} "
                     f"{_f(miss, 2):>10} {_f(dep, 2):>11} {_f(sk['duration_s'], 1):>6} {_f(sk['max_radius_m'], 2):>6} "
                     f"{thr:>14} {_f(s['max_abs_pitch_deg'], 1):>11} {_f(s['overshoot_m'], 2):>11} "
-                    f"{_f(s['loop']['rate_hz'], 1):>7}")
+                    f"{_f(s['loop']['rate_hz'], 1):>7} {_f(s['loop'].get('realtime_factor'), 1):>6} "
+                    f"{_f(s['loop'].get('ticks_per_wall_s'), 0):>12}")
     return "\n".join(rows)
 
 

@@ -7,8 +7,8 @@
 - ``summarize(flight) -> dict``: the public keys of ``summary.json`` per run:
   ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m}],
   ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m}, ``max_thrust_n``,
-  ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, overruns, wake_p99_us}, ``overshoot_m`` and
-  ``checks`` (the section 3 assertions, each True/False).
+  ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, ticks_per_wall_s, realtime_factor, overruns,
+  wake_p99_us}, ``overshoot_m`` and ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
 
 Definitions (docs/simulation.md):
@@ -23,6 +23,12 @@ Definitions (docs/simulation.md):
   planar distance from that line until waypoint k+1 is accepted: how wide the turn swings out. For the last
   waypoint it is how far the vehicle went beyond the waypoint along its incoming leg while station keeping.
   The run's ``overshoot_m`` is the mean over the turning waypoints 1..N-1.
+- ``loop.rate_hz``: the control loop rate in vehicle time, from the LOCAL_POSITION_NED stamps of the flight
+  (MISSION_START to the end of the log), which ``fly_mission`` streams once per control tick: ticks over the
+  vehicle time they span, a gap of k median spacings counted as k ticks (a dropped frame is not a slower loop;
+  a gap within the 1 ms resolution of ``time_boot_ms`` is one tick).
+  ``loop.realtime_factor``: vehicle time over wall time (the tlog's receive stamps) of the same samples.
+  ``loop.ticks_per_wall_s``: the autopilot's own LOOP_HZ (median), control ticks per wall second.
 """
 from __future__ import annotations
 
@@ -43,7 +49,7 @@ mavlink = mavutil.mavlink
 LIMITS = {"thrust_max_n": 120.0, "thrust_min_n": -85.0, "pitch_max_deg": 20.0, "depth_tol_m": 1.0,
           "station_keeping_s": 60.0}
 # NAMED_VALUE_FLOAT names the autopilot publishes its loop statistics under (docs/mavlink.md)
-LOOP_NAMES = {"rate_hz": ("LOOPHZ", "LOOP_HZ"), "overruns": ("OVERRUN", "OVERRUNS"),
+LOOP_NAMES = {"ticks_per_wall_s": ("LOOPHZ", "LOOP_HZ"), "overruns": ("OVERRUN", "OVERRUNS"),
               "wake_p99_us": ("WAKEP99", "WAKE_P99", "WAKE_P99US")}
 _TOL = 1e-6
 
@@ -53,6 +59,7 @@ class Flight:
     path: str
     vehicle_sysid: int = 0
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))      # s, vehicle time of LOCAL_POSITION_NED
+    t_wall: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s, the tlog's wall stamp of each of them
     pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # north, east, down, m
     pitch_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pitch_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -82,7 +89,7 @@ def load_flight(path: str | Path) -> Flight:
     """Read one flight's .tlog (see module docstring)."""
     fl = Flight(path=str(path))
     t_ms = None
-    ts, ps, pts, pds, tts, tns = [], [], [], [], [], []
+    ts, tws, ps, pts, pds, tts, tns = [], [], [], [], [], [], []
     pending: list = []            # events waiting for the next position sample: ("start" | seq)
     last_stamp = math.nan
     gcs_items: dict[int, object] = {}
@@ -107,6 +114,7 @@ def load_flight(path: str | Path) -> Flight:
         now = t_ms / 1000.0 if t_ms is not None else math.nan
         if typ == "LOCAL_POSITION_NED":
             ts.append(m.time_boot_ms / 1000.0)
+            tws.append(getattr(m, "_timestamp", math.nan))
             ps.append((m.x, m.y, m.z))
             for ev in pending:
                 if ev == "start":
@@ -134,7 +142,7 @@ def load_flight(path: str | Path) -> Flight:
             fl.loop.setdefault(m.name, []).append(float(m.value))
         elif typ == "STATUSTEXT":
             fl.statustexts.append((now, m.severity, m.text))
-    fl.t, fl.pos = np.asarray(ts, float), np.asarray(ps, float).reshape(-1, 3)
+    fl.t, fl.t_wall, fl.pos = np.asarray(ts, float), np.asarray(tws, float), np.asarray(ps, float).reshape(-1, 3)
     fl.pitch_t, fl.pitch_deg = np.asarray(pts, float), np.asarray(pds, float)
     fl.thrust_t, fl.thrust_n = np.asarray(tts, float), np.asarray(tns, float).reshape(-1, 4)
     for ev in pending:            # events after the last position sample (a log cut short)
@@ -225,15 +233,7 @@ def summarize(fl: Flight) -> dict:
     in_run = (fl.thrust_t >= start) & (fl.thrust_t <= end) if len(fl.thrust_t) else np.zeros(0, bool)
     thr = fl.thrust_n[in_run] if in_run.any() else np.zeros((0, 4))
     pit = fl.pitch_deg[(fl.pitch_t >= start) & (fl.pitch_t <= end)] if len(fl.pitch_t) else np.zeros(0)
-    loop = {}
-    for key, names in LOOP_NAMES.items():
-        vals = next((fl.loop[nm] for nm in names if nm in fl.loop), None)
-        if not vals:
-            loop[key] = None
-        elif key == "rate_hz":
-            loop[key] = round(float(np.median(vals)), 2)
-        else:
-            loop[key] = round(float(max(vals)), 2)
+    loop = _loop(fl, start, end)
     turns = [w["overshoot_m"] for w in wps[:-1] if w["overshoot_m"] is not None]
     out = {
         "waypoints": wps,
@@ -249,6 +249,34 @@ def summarize(fl: Flight) -> dict:
     }
     out["checks"] = _checks(out, order, n)
     return out
+
+
+def _loop(fl: Flight, start: float, end: float) -> dict:
+    """``loop``: the control rate and pace on the vehicle clock from the positions, the perf values as sent."""
+    sel = (fl.t >= start - 1e-9) & (fl.t <= end + 1e-9) if len(fl.t) else np.zeros(0, bool)
+    t, wall = fl.t[sel], fl.t_wall[sel]
+    keep = np.concatenate(([True], np.diff(t) > 0)) if len(t) else sel[:0]     # one sample per stamp
+    t, wall = t[keep], wall[keep]
+    rate = factor = None
+    if len(t) >= 3:
+        dt = np.diff(t)
+        med = float(np.median(dt))
+        gap = dt > max(1.5 * med, med + 0.0015)        # beyond the 1 ms resolution of time_boot_ms: frames lost
+        ticks = float(np.where(gap, np.rint(dt / med), 1.0).sum())
+        rate = round(float(ticks / (t[-1] - t[0])), 2)
+        w = float(wall[-1] - wall[0])
+        if w > 0:
+            factor = round(float((t[-1] - t[0]) / w), 2)
+    loop = {"rate_hz": rate, "realtime_factor": factor}
+    for key, names in LOOP_NAMES.items():
+        vals = next((fl.loop[nm] for nm in names if nm in fl.loop), None)
+        if not vals:
+            loop[key] = None
+        elif key == "ticks_per_wall_s":
+            loop[key] = round(float(np.median(vals)), 1)
+        else:
+            loop[key] = round(float(max(vals)), 2)
+    return loop
 
 
 def _checks(s: dict, order: list, n: int) -> dict:

@@ -77,8 +77,14 @@ def test_the_simulation_succeeds_and_writes_its_outputs(sim):
         for key in ("waypoints", "mission_time_s", "station_keeping", "max_thrust_n", "min_thrust_n",
                     "max_abs_pitch_deg", "loop"):
             assert key in s[name]
-        assert set(s[name]["loop"]) == {"rate_hz", "overruns", "wake_p99_us"} and s[name]["loop"]["rate_hz"] > 0
+        loop = s[name]["loop"]
+        assert set(loop) == {"rate_hz", "ticks_per_wall_s", "realtime_factor", "overruns", "wake_p99_us"}
+        assert loop["rate_hz"] == pytest.approx(50.0, rel=0.01), loop              # vehicle time, the 50 Hz loop
+        assert loop["realtime_factor"] > 2.0, loop                                  # lockstep as fast as it goes
+        # the autopilot's wall-clock tick count agrees with the pace judged from the log (loosely: 1 s windows)
+        assert 0.5 < loop["ticks_per_wall_s"] / (loop["rate_hz"] * loop["realtime_factor"]) < 2.0, loop
     assert "LQR faster than PID" in sim["log"] and "lqr" in sim["log"] and "mission s" in sim["log"]
+    assert "x real" in sim["log"] and "ticks/wall s" in sim["log"]
     png = (sim["dir"] / "fig7.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
 

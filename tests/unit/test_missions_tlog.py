@@ -18,7 +18,7 @@ from pymavlink import mavutil
 from firmware_py.geo import global_from_ned
 from gcs.plot import plot_tlogs
 from gcs.summary import conclusions, load_flight, summarize
-from gcs.tlog import CSV_COLUMNS, Recorder, read_tlog
+from gcs.tlog import CSV_COLUMNS, Recorder, TlogWriter, read_tlog
 
 mavlink = mavutil.mavlink
 HOME = (38.40, -9.30)
@@ -151,7 +151,10 @@ def test_summary_judges_the_flight_geometry(flight_tlog):
     assert s["max_thrust_n"] <= 110.0 and s["max_thrust_n"] > 100.0   # the 130 N before the start is excluded
     assert s["min_thrust_n"] == pytest.approx(-110.0, abs=1.0)
     assert 14.0 < s["max_abs_pitch_deg"] <= 15.0                       # the 30 deg before the start is excluded
-    assert s["loop"] == {"rate_hz": 50.0, "overruns": 2.0, "wake_p99_us": 80.0}
+    loop = s["loop"]
+    assert set(loop) == {"rate_hz", "ticks_per_wall_s", "realtime_factor", "overruns", "wake_p99_us"}
+    assert loop["rate_hz"] == pytest.approx(10.0, rel=0.02)     # the 0.1 s spacing of the synthesized samples
+    assert (loop["ticks_per_wall_s"], loop["overruns"], loop["wake_p99_us"]) == (50.0, 2.0, 80.0)
     c = s["checks"]
     assert c["reached_in_order"] and c["within_coa"] and c["within_depth_tol"] and c["pitch_limit"]
     assert c["station_keeping"]
@@ -189,3 +192,35 @@ def test_plot_waypoints_from_a_mission_file(flight_tlog, tmp_path):
     g = dataclasses.replace(load_mission(table1_path()).to_global(Home(*HOME)), home=None)
     out = plot_tlogs([flight_tlog], tmp_path / "m.png", mission=g)       # placed about the log's HOME_POSITION
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("rate_hz, drop_every", [(50.0, 37), (50.0, 0), (400.0, 0), (10.0, 5)])
+def test_loop_rate_is_judged_on_the_vehicle_clock_and_the_pace_against_the_wall(tmp_path, rate_hz, drop_every):
+    """Lockstep at 40x: positions once per tick after MISSION_START (some frames lost), the autopilot's LOOP_HZ
+    in wall ticks; before the start the default 4 Hz stream must not count."""
+    veh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    w = TlogWriter(tmp_path / "pace.tlog")
+    wall0, pace = 1.7e9, 40.0
+
+    def put(msg, t_s):
+        msg.pack(veh)
+        w.write(msg, wall_s=wall0 + t_s / pace)
+
+    put(mavlink.MAVLink_heartbeat_message(12, 3, 129, 3, 4, 3), 0.0)
+    for k in range(8):
+        put(mavlink.MAVLink_local_position_ned_message(250 * k, 0, 0, 0, 0, 0, 0), k * 0.25)
+    put(mavlink.MAVLink_command_ack_message(mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 255, 190), 2.0)
+    n = int(10.0 * rate_hz)
+    for k in range(n + 1):
+        t = 2.0 + k / rate_hz
+        if drop_every and k % drop_every == 1:
+            continue
+        put(mavlink.MAVLink_local_position_ned_message(int(t * 1000 + 1e-6), 0.01 * k, 0, 0, 0, 0, 0), t)
+    for v in (2000.0, 2100.0, 1900.0):
+        put(mavlink.MAVLink_named_value_float_message(12000, b"LOOP_HZ", v), 12.0)
+    put(mavlink.MAVLink_named_value_float_message(12000, b"OVERRUNS", 3.0), 12.0)
+    w.close()
+    loop = summarize(load_flight(tmp_path / "pace.tlog"))["loop"]
+    assert loop["rate_hz"] == pytest.approx(rate_hz, rel=2e-3)
+    assert loop["realtime_factor"] == pytest.approx(pace, rel=1e-3)
+    assert loop["ticks_per_wall_s"] == 2000.0 and loop["overruns"] == 3.0 and loop["wake_p99_us"] is None
