@@ -215,6 +215,7 @@ class Firmware:
     # --- tasks --------------------------------------------------------------------------------------------
     def _build_scheduler(self, rate: float) -> None:
         from .clock import MonotonicClock
+        from .perf import task_clock
         from .scheduler import Scheduler, Task
         period_us = 1e6 / rate
         tasks = (
@@ -225,7 +226,9 @@ class Firmware:
             Task("perf", 1.0, 1000.0, self._report, wall=True),
         )
         self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6)
-        self.sched = Scheduler(tasks, rate, self.clock, self.perf)
+        # task budgets are checked against the task's own CPU time: in lockstep the reply's sendto wakes the plant,
+        # which preempts us inside the call when both share a CPU; its step is not the control task's work
+        self.sched = Scheduler(tasks, rate, self.clock, self.perf, timer=task_clock)
         self.plant.on_tick = self.sched.tick
         self.plant.on_reset = self.sched.rebase
 
@@ -249,8 +252,8 @@ class Firmware:
         self.plant.check(self.wall())
 
     def _report(self, dt_s: float) -> None:
-        if self.perf.report(self.wall()) > 0:
-            self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING
+        if self.perf.report(self.wall()) > 0:                     # overruns in the window just closed
+            self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING, that window's worst
 
     def _first_state(self) -> None:
         """The first plant state: vehicle-paced tasks start from its time (the plant may not start at 0), and

@@ -1,7 +1,10 @@
 """Timing statistics of the fixed-rate loop, in fixed-size structures (ArduPilot AP::PerfInfo, PX4 perf counters).
 
 - ``Histogram``  log-spaced bins from 1 us to 1 s (20 per decade), an underflow and an overflow bin; percentiles
-- ``TaskStats``  per task: runs, min/avg/max us, overruns over its budget, slips (started a period late)
+- ``TaskStats``  per task: runs, min/avg/max us, overruns over its budget, slips (started a period late), and
+                 the same worst case and overrun count per 1 Hz window
+- ``task_clock`` the clock task run times are measured on: this thread's CPU time, so that time the process spends
+                 off the CPU (preempted, the host's steal) is not billed to the task that happened to be running
 - ``Perf``       loop counters (ticks, slips, missed deadlines, long loops), wake-up lateness (cumulative and per
                  1 Hz window), the garbage-collection counter, the 1 Hz report and the ``--perf`` table
 
@@ -16,7 +19,17 @@ import math
 import time
 from array import array
 
-__all__ = ["Histogram", "TaskStats", "Perf"]
+__all__ = ["Histogram", "TaskStats", "Perf", "task_clock"]
+
+# Task run times and the loop's busy time are CPU time of the loop's thread (clock_gettime(CLOCK_THREAD_CPUTIME_ID),
+# about 0.5 us a call here), not wall time. Measured in a lockstep run with plant and autopilot on one CPU: every
+# wall-time "overrun" of the control task (up to 20 ms against its 2 ms budget) had used 40-180 us of CPU and
+# contained one involuntary context switch and no voluntary one: the HIL_ACTUATOR_CONTROLS sendto wakes the plant,
+# which preempts the sender inside the call, runs its step, and whatever else is runnable on that CPU runs before
+# the autopilot gets it back. That is the plant's and other processes' time, not the task's work. Wall-time effects
+# stay visible where they matter: wake-up lateness, slips and missed deadlines (real time), and the ODOMETRY ->
+# HIL_ACTUATOR_CONTROLS latency (lockstep), which are all measured on the wall clock.
+task_clock = time.thread_time
 
 
 class Histogram:
@@ -90,8 +103,14 @@ class Histogram:
 
 
 class TaskStats:
-    """One task's counters (AP::PerfInfo TaskInfo); fixed size."""
-    __slots__ = ("name", "rate_hz", "budget_us", "runs", "min_us", "max_us", "total_us", "overruns", "slips")
+    """One task's counters (AP::PerfInfo TaskInfo); fixed size.
+
+    ``max_us`` and ``overruns`` count since start; ``win_max_us`` and ``win_overruns`` the current 1 Hz window
+    (``Perf.report`` closes it); ``rep_max_us`` and ``rep_overruns`` are those of the latest window that had an
+    overrun in any task, the figures the PERF STATUSTEXT names.
+    """
+    __slots__ = ("name", "rate_hz", "budget_us", "runs", "min_us", "max_us", "total_us", "overruns", "slips",
+                 "win_max_us", "win_overruns", "rep_max_us", "rep_overruns")
 
     def __init__(self, name: str, rate_hz: float, budget_us: float):
         self.name = name
@@ -103,6 +122,10 @@ class TaskStats:
         self.total_us = 0.0
         self.overruns = 0     # runs longer than budget_us
         self.slips = 0        # runs that started more than one of the task's periods late
+        self.win_max_us = 0.0     # the current 1 Hz window
+        self.win_overruns = 0
+        self.rep_max_us = 0.0     # the latest reported window with an overrun
+        self.rep_overruns = 0
 
     def add(self, us: float) -> bool:
         """Count one run of ``us`` microseconds; True if it overran its budget."""
@@ -112,8 +135,11 @@ class TaskStats:
             self.min_us = us
         if us > self.max_us:
             self.max_us = us
+        if us > self.win_max_us:
+            self.win_max_us = us
         if us > self.budget_us:
             self.overruns += 1
+            self.win_overruns += 1
             return True
         return False
 
@@ -159,14 +185,13 @@ class Perf:
         self.gc_time_s = 0.0
         # window figures published at 1 Hz
         self.loop_hz = 0.0                    # ticks per wall second over the last window
-        self.load = 0.0                       # busy fraction of the loop over the last window, 0..1
+        self.load = 0.0                       # busy fraction of the loop over the last window, 0..1 (task clock)
         self.wake_p50_us = 0.0
         self.wake_p99_us = 0.0
         self.wake_max_us = 0.0
         self._win_t0 = math.nan
         self._win_ticks = 0
         self._win_busy_s = 0.0
-        self._reported_overruns = 0
         self._gc_t0 = 0.0
         self._gc_hooked = False
         # a ring of the last TICK_RING wake-ups (grid index, wall time) for checking the grid from outside
@@ -234,8 +259,22 @@ class Perf:
 
     # --- 1 Hz report --------------------------------------------------------------------------------------
     def report(self, wall_s: float) -> int:
-        """Close the current window at wall time ``wall_s``; returns the number of overruns since the last call."""
+        """Close the current window at wall time ``wall_s``; returns the number of overruns in it.
+
+        A window with an overrun becomes the one ``overrun_text`` names (each task's worst run and overruns in
+        that window); then every task's window figures start again from zero, as ArduPilot's PERF does each report.
+        """
         self.overruns = sum(t.overruns for t in self.tasks)
+        in_window = 0
+        for t in self.tasks:
+            in_window += t.win_overruns
+        if in_window:
+            for t in self.tasks:
+                t.rep_max_us = t.win_max_us
+                t.rep_overruns = t.win_overruns
+        for t in self.tasks:
+            t.win_max_us = 0.0
+            t.win_overruns = 0
         if self._win_t0 == self._win_t0:      # not NaN: a window is open
             span = wall_s - self._win_t0
             if span > 0.0:
@@ -248,15 +287,16 @@ class Perf:
         self._win_t0 = wall_s
         self._win_ticks = 0
         self._win_busy_s = 0.0
-        new = self.overruns - self._reported_overruns
-        self._reported_overruns = self.overruns
-        return new
+        return in_window
 
     def overrun_text(self) -> str:
-        """A STATUSTEXT line naming the tasks over budget (ArduPilot "PERF" style), <= 50 characters."""
-        worst = [t for t in self.tasks if t.overruns]
-        worst.sort(key=lambda t: t.max_us - t.budget_us, reverse=True)
-        parts = [f"{t.name} {t.max_us:.0f}/{t.budget_us:.0f}us" for t in worst[:2]]
+        """A STATUSTEXT line (ArduPilot "PERF" style, <= 50 characters) naming the tasks that overran their budget
+        in the latest window that had an overrun, worst first, with their worst run in that window; "" if none."""
+        worst = [t for t in self.tasks if t.rep_overruns]
+        if not worst:
+            return ""
+        worst.sort(key=lambda t: t.rep_max_us - t.budget_us, reverse=True)
+        parts = [f"{t.name} {t.rep_max_us:.0f}/{t.budget_us:.0f}us" for t in worst[:2]]
         return ("PERF overrun: " + ", ".join(parts))[:50]
 
     # --- summaries ----------------------------------------------------------------------------------------
@@ -273,6 +313,7 @@ class Perf:
                 "latency_p50_us": self.latency_hist.percentile(50.0),
                 "latency_p99_us": self.latency_hist.percentile(99.0),
                 "latency_max_us": self.latency_hist.max_us, "latency_n": self.latency_hist.n,
+                "task_clock": "thread_cpu",
                 "first_tick_t_s": self.first_tick_t, "last_tick_t_s": self.last_tick_t,
                 "first_tick_wall_s": self.first_tick_wall, "last_tick_wall_s": self.last_tick_wall,
                 "realtime_factor": self.realtime_factor(),

@@ -18,7 +18,7 @@ from firmware_py.core import AutopilotCore, Mode, Waypoint
 from firmware_py.gains import load_gains
 from firmware_py.hal.sim import SimLink
 from firmware_py.params import build_default_table
-from firmware_py.perf import Perf
+from firmware_py.perf import Perf, task_clock
 from firmware_py.process_params import declare_process_params
 from firmware_py.scheduler import Scheduler, Task
 from firmware_py.topics import Health
@@ -41,7 +41,8 @@ def test_lockstep_exchange_accumulates_nothing():
     link = SimLink(f"udpout:127.0.0.1:{plant.getsockname()[1]}", core, health, perf, notify=lambda s, t: None)
     wall = FakeClock()
     sched = Scheduler([Task("control", 0, 2000, lambda dt: (core.step(dt), link.send_actuators())),
-                       Task("failsafe", 20, 300, lambda dt: link.check(wall.now()), wall=True)], 50.0, wall, perf)
+                       Task("failsafe", 20, 300, lambda dt: link.check(wall.now()), wall=True)], 50.0, wall, perf,
+                      timer=task_clock)     # as the process measures its tasks
     link.on_tick = sched.tick
     sched.start(wall_s=wall.now())
     link.heartbeat()

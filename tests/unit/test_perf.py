@@ -139,6 +139,68 @@ def test_overrun_text_fits_a_statustext():
     p = Perf(50.0)
     for name in ("control_step_long_name", "gcs_link", "perf"):
         p.add_task(name, 0.0, 10.0).add(10_000.0)
+    assert p.report(1.0) == 3
     text = p.overrun_text()
     assert text.startswith("PERF overrun:") and len(text) <= 50
     assert not math.isnan(p.as_dict()["wake_p50_us"])
+
+
+def test_overrun_text_names_the_worst_of_its_own_window_not_since_start():
+    p = Perf(50.0)
+    control = p.add_task("control", 0.0, 2000.0)
+    link = p.add_task("gcs_link", 50.0, 2000.0)
+    p.report(0.0)
+    control.add(20277.0)                    # one bad tick, early on
+    link.add(16956.0)
+    assert p.report(1.0) == 2
+    assert p.overrun_text() == "PERF overrun: control 20277/2000us, gcs_link 16956"[:50]
+    for _ in range(50):                     # a quiet window: nothing to report
+        control.add(100.0)
+        link.add(80.0)
+    assert p.report(2.0) == 0
+    control.add(2412.0)                     # a small overrun later: named with its own figure
+    link.add(90.0)
+    assert p.report(3.0) == 1
+    assert p.overrun_text() == "PERF overrun: control 2412/2000us"
+    assert p.report(4.0) == 0               # empty window: the last report's line stays as it was
+    assert p.overrun_text() == "PERF overrun: control 2412/2000us"
+    # the since-start figures (--perf, as_dict) keep the worst run ever
+    d = p.as_dict()
+    assert [(t["name"], t["max_us"], t["overruns"]) for t in d["tasks"]] == [("control", 20277.0, 2),
+                                                                            ("gcs_link", 16956.0, 1)]
+    assert d["overruns"] == 3
+    assert control.win_max_us == 0.0 and control.win_overruns == 0
+
+
+def test_overrun_text_is_empty_before_any_overrun():
+    p = Perf(50.0)
+    p.add_task("control", 0.0, 2000.0).add(100.0)
+    assert p.report(1.0) == 0
+    assert p.overrun_text() == ""
+
+
+def test_task_clock_bills_work_not_time_off_the_cpu():
+    # a task that is off the CPU (here sleeping, as when preempted by another process) does not overrun its
+    # budget; one that computes as long does
+    import time
+    from firmware_py.clock import FakeClock
+    from firmware_py.perf import task_clock
+    from firmware_py.scheduler import Scheduler, Task
+
+    def off_cpu(dt_s):
+        time.sleep(0.03)
+
+    def on_cpu(dt_s):
+        end = task_clock() + 0.03
+        while task_clock() < end:
+            pass
+
+    perf = Perf(50.0)
+    sched = Scheduler([Task("off", 0.0, 10_000.0, off_cpu), Task("on", 0.0, 10_000.0, on_cpu)], 50.0,
+                      FakeClock(), perf, timer=task_clock)
+    sched.start()
+    sched.run_once()
+    off, on = perf.tasks
+    assert (off.runs, on.runs) == (1, 1)
+    assert off.overruns == 0 and off.max_us < 10_000.0
+    assert on.overruns == 1 and on.max_us >= 30_000.0
