@@ -26,7 +26,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from firmware_py.cpu import allowed_cpus, idlest_cpu
