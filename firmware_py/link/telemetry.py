@@ -71,6 +71,14 @@ _CONTROL = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS
             | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL)
 _MOTORS = mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK      # healthy = arming would be accepted without forcing
+_PRESENT = _SENSORS | _CONTROL | _MOTORS | _PREARM
+# SYS_STATUS health is set for every subsystem that is not failing, present or not (ArduPilot's convention: its
+# GCS_MAVLINK sets e.g. the GEOFENCE and LOGGING health bits unless the fence is breached or logging failed).
+# Ground stations read a missing health bit as a failure even when the present bit is clear: MAVProxy says "fence
+# breach" without GEOFENCE health, and its warning module flags AS, MAG, INS, AHRS, TERR, LOG and FEN. So: every
+# defined bit (bit 31, MAV_SYS_STATUS_EXTENSION_USED, is no subsystem) minus the present ones that are failing.
+_HEALTH_ALL = 0x7FFFFFFF
 _U32 = 0xFFFFFFFF
 _ZERO12 = (0,) * 12      # SERVO_OUTPUT_RAW servo5..16: unused outputs
 _ZERO28 = [0.0] * 28     # ACTUATOR_OUTPUT_STATUS actuator[4..31]
@@ -241,13 +249,15 @@ class Telemetry:
     # --- builders -----------------------------------------------------------------------------------------
     def send_sys_status(self, now_us: int) -> None:
         link, core, health = self.link, self.core, self.link.health
-        sensors_ok = _SENSORS if health.plant_ok else 0
+        failing = 0
+        if not health.plant_ok:
+            failing |= _SENSORS | _PREARM     # no fresh state: no sensors, and arming is refused unless forced
+        if core.fault:
+            failing |= _MOTORS | _PREARM      # the NaN guard holds the thrusters at zero
         control_enabled = _CONTROL if core.armed else 0
-        motors_ok = 0 if core.fault else _MOTORS
         load = link.perf.load if link.perf is not None else 0.0
         link.fast.send(
-            fp.SYS_STATUS, _SENSORS | _CONTROL | _MOTORS, _SENSORS | control_enabled | _MOTORS,
-            sensors_ok | _CONTROL | motors_ok,
+            fp.SYS_STATUS, _PRESENT, _SENSORS | control_enabled | _MOTORS | _PREARM, _HEALTH_ALL & ~failing,
             _u16(load * 1000.0),            # 0.1 %
             65535, -1, -1,                  # no battery model: voltage unknown, current and remaining unknown
             _u16(link.conn.packet_loss() * 100.0),   # drop rate of what the ground station sent, 0.01 %

@@ -298,3 +298,39 @@ def test_fast_framing_is_byte_identical_to_pymavlink(cls, fields):
     # and pymavlink decodes it
     m = MSG.MAVLink(None).parse_char(frames[-2])
     assert m is not None and m.get_type() == cls
+
+
+def test_sys_status_health_bits_follow_ardupilot_not_present_is_healthy(bench):
+    """A missing health bit reads as a failure to ground stations even when the subsystem is absent (MAVProxy:
+    "fence breach" without GEOFENCE health); health is set for everything not failing, present or not."""
+    bench.flush()
+    s = bench.expect("SYS_STATUS")
+    absent = (MSG.MAV_SYS_STATUS_GEOFENCE, MSG.MAV_SYS_STATUS_LOGGING, MSG.MAV_SYS_STATUS_TERRAIN,
+              MSG.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE, MSG.MAV_SYS_STATUS_SENSOR_GPS,
+              MSG.MAV_SYS_STATUS_SENSOR_RC_RECEIVER, MSG.MAV_SYS_STATUS_SENSOR_BATTERY)
+    for bit in absent:
+        assert not s.onboard_control_sensors_present & bit and not s.onboard_control_sensors_enabled & bit, bit
+        assert s.onboard_control_sensors_health & bit, bit
+    assert not s.onboard_control_sensors_health & MSG.MAV_SYS_STATUS_EXTENSION_USED
+    # the warning module's set: AS, MAG, INS, AHRS, TERR, LOG, FEN all healthy on a vehicle with a fresh state
+    for bit in (MSG.MAV_SYS_STATUS_SENSOR_3D_MAG, MSG.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                MSG.MAV_SYS_STATUS_SENSOR_3D_GYRO, MSG.MAV_SYS_STATUS_AHRS):
+        assert s.onboard_control_sensors_present & s.onboard_control_sensors_health & bit, bit
+    # pre-arm: present and enabled, healthy exactly when arming needs no force (a fresh state, no NaN fault)
+    pre = MSG.MAV_SYS_STATUS_PREARM_CHECK
+    assert s.onboard_control_sensors_present & s.onboard_control_sensors_enabled & pre
+    assert s.onboard_control_sensors_health & pre
+    motors = MSG.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    assert s.onboard_control_sensors_health & motors
+    bench.health.plant_ok = False
+    bench.flush()
+    s = bench.expect("SYS_STATUS")
+    assert not s.onboard_control_sensors_health & pre
+    assert s.onboard_control_sensors_health & MSG.MAV_SYS_STATUS_GEOFENCE        # still no breach
+    assert bench.command(MSG.MAV_CMD_COMPONENT_ARM_DISARM, 1).result != MSG.MAV_RESULT_ACCEPTED
+    bench.health.plant_ok = True
+    bench.core.fault = True
+    bench.flush()
+    s = bench.expect("SYS_STATUS")
+    assert not s.onboard_control_sensors_health & pre and not s.onboard_control_sensors_health & motors
+    assert s.onboard_control_sensors_health & MSG.MAV_SYS_STATUS_SENSOR_3D_GYRO
