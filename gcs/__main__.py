@@ -24,6 +24,7 @@ import tomllib
 from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
+from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
 from gcs.tlog import Recorder
@@ -31,35 +32,14 @@ from gcs.tlog import Recorder
 PROG = "auv-gcs"
 
 
-class UsageError(Exception):
-    """A bad argument or file: exit code 2."""
-
-
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that ``finally`` blocks flush the logs."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):   # one line, exit 2 (argparse would print the usage block too)
-        raise UsageError(message)
-
-
-def _on_term(signum, _frame):
-    raise Terminated(signum)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Scriptable MAVLink ground station for the AUV autopilot")
+    p = Parser(prog=PROG, description="Scriptable MAVLink ground station for the AUV autopilot")
     p.add_argument("--connect", default=DEFAULT_URL, metavar="URL",
                    help=f"pymavlink connection string (default {DEFAULT_URL}; serial: /dev/ttyUSB0,57600)")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the vehicle's heartbeat (s)")
     p.add_argument("--tlog", metavar="FILE", help="record every MAVLink frame of this session as a .tlog")
     p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
     s = sub.add_parser("upload", help="upload a mission file (.plan, .waypoints, .toml, .csv)")
     s.add_argument("file")
     s.add_argument("--local", action="store_true", help="send local waypoints as MAV_FRAME_LOCAL_NED")
@@ -97,19 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _positive(name: str, v: float | None) -> None:
-    if v is not None and not (math.isfinite(v) and v >= 0):
-        raise UsageError(f"{name} must be a non-negative number, not {v}")
-
-
 def _validate(a) -> None:
     """Everything that can be checked before touching the link."""
-    _positive("--timeout", a.timeout)
+    non_negative("--timeout", a.timeout)
     if a.cmd in ("upload", "run"):
         a.mission = load_mission(a.file)                      # MissionFileError: one line, nothing sent
     if a.cmd == "run":
-        _positive("--station-keep", a.station_keep)
-        _positive("--timeout", a.run_timeout)
+        non_negative("--station-keep", a.station_keep)
+        non_negative("--timeout", a.run_timeout)
     if a.cmd == "download" and a.file:
         if Path(a.file).suffix.lower() not in FORMATS:
             raise UsageError(f"{a.file}: unknown mission format (use .plan, .waypoints, .toml or .csv)")
@@ -132,8 +107,8 @@ def _validate(a) -> None:
         if a.action == "load":
             a.param_values = read_param_file(a.args[0])
     if a.cmd == "log":
-        _positive("--duration", a.duration)
-        _positive("--flush-s", a.flush_s)
+        non_negative("--duration", a.duration)
+        non_negative("--flush-s", a.flush_s)
     if a.cmd == "plot":
         for t in a.tlogs:
             if not Path(t).is_file():
@@ -218,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if a.cmd == "plot":
         return _plot(a)
-    old_term = signal.signal(signal.SIGTERM, _on_term)
+    old_term = signal.signal(signal.SIGTERM, on_term)
     rec = None
     client = None
     try:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import gcs  # noqa: F401
 from firmware_py.cpu import allowed_cpus, idlest_cpu
+from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -43,20 +44,6 @@ PROG = "auv-sim"
 DEFAULT_HOME = Home(38.40, -9.30, 0.0)    # off Cascais, Portugal: open water, documented in docs/simulation.md
 PARAMS_TO_LOG = ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_DEPTH_TOL", "WP_KU", "WP_KS",
                  "SK_RADIUS", "SK_HYST")
-
-
-class UsageError(Exception):
-    pass
-
-
-class Terminated(BaseException):
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _on_term(signum, _frame):
-    raise Terminated(signum)
 
 
 def free_udp_port() -> int:
@@ -151,11 +138,7 @@ class RunSpec:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    class P(argparse.ArgumentParser):
-        def error(self, message):
-            raise UsageError(message)
-
-    p = P(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
+    p = Parser(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
     p.add_argument("--mission", metavar="FILE", help="mission file (.plan, .waypoints, .toml, .csv); default Table 1")
     p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both")
     p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
@@ -189,16 +172,14 @@ def _parse_home(text: str) -> Home:
         lat, lon = (float(v) for v in text.split(","))
     except ValueError:
         raise UsageError(f"--home: expected LAT,LON in degrees, not {text!r}") from None
-    if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+    if not Home.valid(lat, lon):
         raise UsageError(f"--home: {text!r} is out of range")
     return Home(lat, lon, 0.0)
 
 
 def _validate(a) -> None:
     for name in ("station_keep", "speedup", "timeout", "heartbeat_timeout"):
-        v = getattr(a, name)
-        if v is not None and not (math.isfinite(v) and v >= 0):
-            raise UsageError(f"--{name.replace('_', '-')} must be a non-negative number, not {v}")
+        non_negative(f"--{name.replace('_', '-')}", getattr(a, name))
     if a.rate is not None and not (math.isfinite(a.rate) and a.rate > 0):
         raise UsageError(f"--rate must be positive, not {a.rate}")
     for p in a.param:
@@ -351,8 +332,7 @@ def _conclusion_lines(c: dict) -> list[str]:
 
 def _no_mission(a) -> int:
     launcher = Launcher()
-    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
+    out = a.out_dir
     url = f"udpout:127.0.0.1:{a.gcs_port}"
     try:
         _start_vehicle(launcher, a, None, out, url)
@@ -374,14 +354,25 @@ def _no_mission(a) -> int:
         launcher.stop_all()
 
 
+def _out_dir(arg: str | None) -> Path:
+    """``--out``, or ``./runs/<timestamp>``, created."""
+    out = Path(arg) if arg else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {out}: {e.strerror or e}") from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         a = build_parser().parse_args(argv)
         _validate(a)
+        a.out_dir = _out_dir(a.out)
     except (UsageError, MissionFileError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
-    old_term = signal.signal(signal.SIGTERM, _on_term)
+    old_term = signal.signal(signal.SIGTERM, on_term)
     try:
         if a.no_mission:
             return _no_mission(a)
@@ -397,12 +388,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _simulate(a) -> int:
-    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        print(f"{PROG}: error: cannot create {out}: {e.strerror or e}", file=sys.stderr)
-        return 2
+    out = a.out_dir
     from gcs.plot import plot_flights
     from gcs.summary import conclusions, load_flight, summarize
 

@@ -89,7 +89,7 @@ def read_toml(path: str | Path, text: str) -> Mission:
             lon = _finite(path, hline, "home.lon_deg", h["lon_deg"])
         except KeyError as e:
             raise MissionFileError(path, hline, f"home.{e.args[0]}", "missing") from None
-        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        if not Home.valid(lat, lon):
             raise MissionFileError(path, hline, "home", f"{lat:g},{lon:g} out of range")
         home = Home(lat, lon, _finite(path, hline, "home.alt_m", h.get("alt_m", 0.0)))
     wps = doc.get("waypoint")

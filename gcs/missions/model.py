@@ -53,6 +53,11 @@ class Home:
     lon_deg: float
     alt_m: float = 0.0
 
+    @staticmethod
+    def valid(lat_deg: float, lon_deg: float) -> bool:
+        """A latitude and longitude on the globe (finite, |lat| <= 90, |lon| <= 180), as every reader checks."""
+        return math.isfinite(lat_deg) and math.isfinite(lon_deg) and -90 <= lat_deg <= 90 and -180 <= lon_deg <= 180
+
 
 @dataclass(frozen=True, slots=True)
 class MissionItem:

@@ -68,7 +68,7 @@ def read_plan(path: str | Path, text: str) -> Mission:
         lat = _number(path, mline, "mission.plannedHomePosition[0]", php[0])
         lon = _number(path, mline, "mission.plannedHomePosition[1]", php[1])
         alt = _number(path, mline, "mission.plannedHomePosition[2]", php[2], allow_null=True) if len(php) > 2 else 0.0
-        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        if not Home.valid(lat, lon):
             raise MissionFileError(path, mline, "mission.plannedHomePosition", f"{lat:g},{lon:g} out of range")
         home = Home(lat, lon, alt if math.isfinite(alt) else 0.0)
     raw_items = mission.get("items")

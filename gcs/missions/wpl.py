@@ -50,8 +50,8 @@ def read_wpl(path: str | Path, text: str) -> Mission:
         expected_seq += 1
         if seq == 0:
             lat, lon, alt = vals[8], vals[9], vals[10]
-            if not (math.isfinite(lat) and -90 <= lat <= 90 and math.isfinite(lon) and -180 <= lon <= 180):
-                raise MissionFileError(path, lineno, "home", f"lat/lon {lat:g},{lon:g} out of range")
+            if not Home.valid(lat, lon):
+                raise MissionFileError(path, lineno, "home", f"{lat:g},{lon:g} out of range")
             home = Home(lat, lon, alt if math.isfinite(alt) else 0.0)
             continue
         item = MissionItem(frame=int(frame), command=int(command), hold_s=vals[4], radius_m=vals[5],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -209,3 +210,32 @@ def _err_bytes(tmp_path, name, data: bytes) -> str:
     p = tmp_path / name
     p.write_bytes(data)
     return _err_path(p)
+
+
+@pytest.mark.parametrize("ext, bad_home", [
+    (".plan", (91.0, -9.3)), (".plan", (38.4, 181.0)),
+    (".waypoints", (-90.5, 0.0)), (".waypoints", (38.4, -180.5)),
+    (".toml", (95.0, 0.0)), (".toml", (0.0, 200.0))])
+def test_every_format_refuses_a_home_off_the_globe(tmp_path, ext, bad_home):
+    src = tmp_path / f"ok{ext}"
+    m = _global_mission() if ext != ".toml" else load_mission(table1_path())
+    save_mission(m, src)
+    text = src.read_text()
+    lat, lon = bad_home
+    if ext == ".plan":
+        doc = json.loads(text)
+        doc["mission"]["plannedHomePosition"][:2] = [lat, lon]
+        text = json.dumps(doc, indent=2)
+    elif ext == ".waypoints":
+        cols = text.splitlines()[1].split("\t")
+        cols[8], cols[9] = repr(lat), repr(lon)
+        lines = text.splitlines()
+        lines[1] = "\t".join(cols)
+        text = "\n".join(lines) + "\n"
+    else:
+        text = text.replace("lat_deg = 38.4", f"lat_deg = {lat!r}").replace("lon_deg = -9.3", f"lon_deg = {lon!r}")
+    bad = tmp_path / f"bad{ext}"
+    bad.write_text(text)
+    with pytest.raises(MissionFileError, match=rf"bad{ext}:\d+: .*[Hh]ome.*: {re.escape(f'{lat:g},{lon:g}')} out of range"):
+        load_mission(bad)
+    assert Home.valid(38.4, -9.3) and not Home.valid(lat, lon) and not Home.valid(math.nan, 0.0)

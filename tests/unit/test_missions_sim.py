@@ -89,3 +89,12 @@ def test_auv_sim_pins_to_an_idle_cpu_not_to_a_busy_last_one(spawn):
     assert a1[busy] - a0[busy] <= 3, "the spinner did not keep its CPU busy"
     assert sim._cpu(_args()) != busy
     assert sim._cpu(_args("--cpu", str(busy))) == busy and sim._cpu(_args("--no-pin")) is None
+
+
+@pytest.mark.parametrize("extra", [(), ("--no-mission",)])
+def test_an_output_directory_that_cannot_be_made_is_a_one_line_usage_error(tmp_path, capsys, extra):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert sim.main(["--out", str(blocker / "sub"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"auv-sim: error: cannot create {blocker / 'sub'}: Not a directory"]
