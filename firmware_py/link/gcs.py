@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
+from firmware_py.link.ftp import nak_payload
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
@@ -181,6 +182,7 @@ class GcsLink:
             "PARAM_REQUEST_READ": pp.handle_request_read,
             "PARAM_SET": pp.handle_set,
             "TIMESYNC": self._on_timesync,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
 
@@ -376,6 +378,17 @@ class GcsLink:
     def _on_timesync(self, m, wall_s: float) -> None:
         if m.tc1 == 0:            # a request: answer with our clock (vehicle time, ns) and the sender's stamp
             self.mav.timesync_send(self.vehicle_time_us * 1000, m.ts1)
+
+    def _on_ftp(self, m, wall_s: float) -> None:
+        """MAVLink FTP is not served: a NAK at once (``link/ftp.py``), so that clients fall back without waiting."""
+        if m.target_system not in (0, self.sysid) or m.target_component not in (0, self.compid):
+            self.stats.rx_unexpected += 1
+            return
+        payload = nak_payload(m.payload)
+        if payload is None:
+            self.stats.rx_unexpected += 1
+            return
+        self.mav.file_transfer_protocol_send(0, m.get_srcSystem(), m.get_srcComponent(), payload)
 
     # --- ground-station-loss failsafe ---------------------------------------------------------------------
     def _on_param(self, name: str, value: float) -> None:
