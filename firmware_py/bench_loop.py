@@ -1,7 +1,7 @@
 """The loop, lockstep and link parts of ``python -m firmware_py.bench`` (issue 6), with the physical limits beside.
 
 - ``loop_part``: the real firmware process in wall-clock mode against the real plant process (``sitl --realtime``)
-  at 50 Hz, 100 Hz and 1 kHz: wake-up lateness p50/p99/p99.9/max, missed deadlines, overruns, CPU %, garbage
+  at 50 Hz, 100 Hz and 1 kHz (60 s at 100 Hz, 20 s at the others; ``--quick`` 3 s each): wake-up lateness p50/p99/p99.9/max, missed deadlines, overruns, CPU %, garbage
   collections, RSS growth; interleaved with it, ``cyclictest`` (rt-tests, the C reference) at the same interval
   on the same CPU with the same priority, and the ratio of the two p99s (None when cyclictest is absent).
 - ``lockstep_part``: the Table 1 mission flown in lockstep with PID and with LQR: real-time factor (vehicle time
@@ -30,11 +30,16 @@ from pathlib import Path
 
 from firmware_py.cpu import allowed_cpus, idlest_cpu
 
-__all__ = ["loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
+__all__ = ["loop_plan", "loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
            "run_parts", "main"]
 
 PY = sys.executable
 RATES = (50, 100, 1000)
+# seconds of firmware per rate (cyclictest gets as many beside it): issue 6 judges 100 Hz by "0 missed deadlines
+# in 60 s" and asks for at least 20 s at each rate
+LOOP_SECONDS = {50: 20.0, 100: 60.0, 1000: 20.0}
+LOOP_PIECE_S = 5.0          # loop and cyclictest alternate in pieces of this length
+QUICK_LOOP_SECONDS = 3.0    # --quick: one piece of this length per rate
 FORCE_ARM = 21196.0
 
 
@@ -222,24 +227,37 @@ def _merge_loop(runs: list[dict]) -> dict:
             "control_avg_us": sum(d["tasks"][0]["avg_us"] * d["ticks"] for d in runs) / ticks if ticks else 0.0}
 
 
-def loop_part(seconds: float = 20.0, rates=RATES, chunks: int = 4, workdir: Path | None = None) -> dict:
-    """The wall-clock loop at each rate beside cyclictest at the same interval; keyed by rate (str).
+def loop_plan(quick: bool = False, rates=RATES) -> dict[int, tuple[float, int]]:
+    """(seconds, pieces) per rate: ``LOOP_SECONDS`` in pieces of about ``LOOP_PIECE_S``, or one short piece."""
+    if quick:
+        return {rate: (QUICK_LOOP_SECONDS, 1) for rate in rates}
+    plan = {}
+    for rate in rates:
+        seconds = LOOP_SECONDS.get(rate, 20.0)
+        plan[rate] = (seconds, max(1, int(round(seconds / LOOP_PIECE_S))))
+    return plan
 
-    The host of a virtual machine steals CPU time in bursts of seconds, so the two are interleaved in ``chunks``
-    pieces (loop, cyclictest, loop, cyclictest, ...) of ``seconds / chunks`` each, and each side's pieces are
-    added up: both see the same weather.
+
+def loop_part(plan: dict[int, tuple[float, int]] | None = None, workdir: Path | None = None) -> dict:
+    """The wall-clock loop at each rate of ``plan`` (default ``loop_plan()``) beside cyclictest at the same
+    interval; keyed by rate (str).
+
+    The host of a virtual machine steals CPU time in bursts of seconds, so the two are interleaved in pieces
+    (loop, cyclictest, loop, cyclictest, ...) of ``seconds / pieces`` each, and each side's pieces are added up:
+    both see the same weather.
     """
+    plan = loop_plan() if plan is None else plan
     cpus = allowed_cpus()
     fw_cpu = cpus[-1] if cpus else None
     plant_cpu = cpus[0] if len(cpus) > 1 else None
-    piece = seconds / chunks
     out = {}
     with tempfile.TemporaryDirectory(prefix="fwbench-") as tmp:
         wd = Path(workdir or tmp)
-        for rate in rates:
+        for rate, (seconds, pieces) in plan.items():
             interval = int(round(1e6 / rate))
+            piece = seconds / pieces
             fw_runs, ct_runs = [], []
-            for _ in range(chunks):
+            for _ in range(pieces):
                 fw_runs.append(_loop_once(rate, piece, wd, fw_cpu, plant_cpu))
                 ct_runs.append(cyclictest(interval, piece, fw_cpu))
             r = _merge_loop(fw_runs)
@@ -345,8 +363,11 @@ def targets(res: dict) -> list[tuple[str, bool | None, str]]:
         out.append(("100 Hz: p99 wake-up <= cyclictest p99", None if ct is None else r["wake_p99_us"] <= ct,
                     f"{r['wake_p99_us']:.1f} us vs " + ("no cyclictest" if ct is None else f"{ct:.0f} us")))
         ctm = r["cyclictest"]
-        out.append((f"100 Hz: 0 missed deadlines in {r['seconds']:.0f} s", r["missed"] == 0,
-                    f"{r['missed']} missed of {r['ticks'] + r['missed']}"
+        # judged only on a run as long as the target says (not on --quick); shorter: not measured
+        long_enough = r["seconds"] >= 0.95 * LOOP_SECONDS[100]
+        out.append((f"100 Hz: 0 missed deadlines in {LOOP_SECONDS[100]:.0f} s",
+                    r["missed"] == 0 if long_enough else None,
+                    f"{r['missed']} missed of {r['ticks'] + r['missed']} in {r['seconds']:.0f} s"
                     + (f" (cyclictest: {ctm['missed']} of {ctm['samples'] + ctm['missed']})" if ctm else "")))
     r = loop.get("1000")
     if r:
@@ -399,7 +420,7 @@ def run_parts(parts=("loop", "lockstep", "plant"), quick: bool = False) -> dict:
     """Run the named parts; ``quick`` runs each briefly (a smoke check of a few seconds)."""
     res: dict = {}
     if "loop" in parts:
-        res["loop"] = loop_part(seconds=3.0, chunks=1) if quick else loop_part(seconds=20.0, chunks=4)
+        res["loop"] = loop_part(loop_plan(quick))
     if "lockstep" in parts:
         res["lockstep"] = lockstep_part(sim_s=60.0 if quick else 600.0)
     if "plant" in parts:
