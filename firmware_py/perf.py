@@ -22,9 +22,10 @@ from array import array
 __all__ = ["Histogram", "TaskStats", "Perf", "task_clock"]
 
 # Task run times and the loop's busy time are CPU time of the loop's thread (clock_gettime(CLOCK_THREAD_CPUTIME_ID),
-# about 0.5 us a call here), not wall time. Measured in a lockstep run with plant and autopilot on one CPU: every
-# wall-time "overrun" of the control task (up to 20 ms against its 2 ms budget) had used 40-180 us of CPU and
-# contained one involuntary context switch and no voluntary one: the HIL_ACTUATOR_CONTROLS sendto wakes the plant,
+# about 0.5 us a call here), not wall time. Measured in a lockstep run with plant and autopilot on one CPU: the
+# wall-time "overruns" of the control task (up to 20 ms against its 2 ms budget) had used 40-180 us of CPU (2 of 50,
+# on a machine busy with other work, 3.1-3.3 ms: those still count) and contained one involuntary context switch
+# and no voluntary one, or no switch at all (the host's steal): the HIL_ACTUATOR_CONTROLS sendto wakes the plant,
 # which preempts the sender inside the call, runs its step, and whatever else is runnable on that CPU runs before
 # the autopilot gets it back. That is the plant's and other processes' time, not the task's work. Wall-time effects
 # stay visible where they matter: wake-up lateness, slips and missed deadlines (real time), and the ODOMETRY ->

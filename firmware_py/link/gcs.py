@@ -2,7 +2,7 @@
 
 - open any pymavlink connection string (``udpout:``, ``udpin:``, ``tcp:``, a serial device ``/dev/ttyX,115200``)
 - a bounded receive per update; every message dispatched to its protocol handler (commands, mission, params,
-  TIMESYNC, the ground station's HEARTBEAT); malformed or unexpected packets counted and dropped, and no
+  TIMESYNC, the ground station's HEARTBEAT, FTP refused with a NAK: ``ftp.py``); malformed or unexpected packets counted and dropped, and no
   exception from a handler ever leaves ``update`` (nothing a ground station sends can stop the vehicle)
 - HEARTBEAT (MAV_TYPE_SUBMARINE, ArduSub-numbered custom modes, armed flag, system_status) and telemetry paced in
   vehicle time (``telemetry.py``), STATUSTEXT for events (queued, split into chunks above 50 characters)
