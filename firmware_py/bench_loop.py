@@ -18,16 +18,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from firmware_py.child import ChildProcess
 from firmware_py.cpu import allowed_cpus, idlest_cpu
 
 __all__ = ["loop_plan", "loop_part", "lockstep_part", "plant_part", "cyclictest", "cyclictest_args", "parse_cyclictest", "targets",
@@ -49,35 +48,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class _Child:
-    """A child process with its output in a temporary file; ``stop()`` ends it by PID."""
+class _Child(ChildProcess):
+    """A benchmark's child process with its output in the work directory; ``stop()`` ends it by PID."""
 
     def __init__(self, args: list[str], workdir: Path, name: str):
-        self.log_path = workdir / f"{name}.log"
-        self._log = open(self.log_path, "wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
-                                      start_new_session=True)
-
-    def stop(self, sig=signal.SIGINT, timeout_s: float = 10.0) -> int:
-        for s, t in ((sig, timeout_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            if self.popen.poll() is not None:
-                break
-            try:
-                os.kill(self.popen.pid, s)
-            except ProcessLookupError:
-                break
-            try:
-                self.popen.wait(t)
-            except subprocess.TimeoutExpired:
-                continue
-        rc = self.popen.wait(5)
-        self._log.close()
-        return rc
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
+        super().__init__(args, workdir / f"{name}.log")
 
 
 # --- cyclictest ---------------------------------------------------------------------------------------------

@@ -21,7 +21,6 @@ import ctypes
 import datetime as _dt
 import json
 import math
-import os
 import signal
 import socket
 import subprocess
@@ -31,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
+from firmware_py.child import ChildProcess
 from firmware_py.cpu import allowed_cpus, idlest_cpu
 from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
@@ -60,43 +60,15 @@ def _pdeathsig():
         pass
 
 
-class Child:
-    """One child process; output goes to a log file, of which ``tail()`` gives the last lines."""
+class Child(ChildProcess):
+    """One child process of the launcher; output goes to a log file, of which ``tail()`` gives the last lines."""
 
     def __init__(self, name: str, args: list[str], log_path: Path):
-        self.name, self.args, self.log_path = name, args, log_path
-        self._log = open(log_path, "wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                      env=env, start_new_session=True, preexec_fn=_pdeathsig)
-        self.pid = self.popen.pid
-
-    def poll(self):
-        return self.popen.poll()
-
-    def tail(self, n: int = 8) -> list[str]:
-        self._log.flush()
-        try:
-            lines = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return []
-        return [ln for ln in lines if ln.strip()][-n:]
+        self.name = name
+        super().__init__(args, log_path, stdin=subprocess.DEVNULL, preexec_fn=_pdeathsig)
 
     def stop(self, timeout_s: float = 5.0) -> int:
-        for sig, t in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            if self.popen.poll() is not None:
-                break
-            try:
-                os.kill(self.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                self.popen.wait(t)
-            except subprocess.TimeoutExpired:
-                continue
-        rc = self.popen.wait(5)
-        self._log.close()
-        return rc
+        return super().stop(signal.SIGINT, timeout_s, grace_s=2.0)
 
 
 class Launcher:

@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 import os
-import signal
 import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from firmware_py.child import ChildProcess
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "common")
@@ -24,45 +24,11 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-class Proc:
-    """A child process started by a test; ``stop()`` ends it by PID (SIGINT, then SIGTERM, then SIGKILL)."""
+class Proc(ChildProcess):
+    """A child process started by a test, in the repository; ``stop()`` ends it by PID (SIGINT, SIGTERM, SIGKILL)."""
 
     def __init__(self, args: list[str], log_path: Path, env: dict | None = None, cwd: Path | None = None):
-        self.args = args
-        self.log_path = log_path
-        self._log = open(log_path, "wb")
-        full_env = dict(os.environ)
-        full_env.setdefault("PYTHONUNBUFFERED", "1")
-        if env:
-            full_env.update(env)
-        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=full_env,
-                                      cwd=str(cwd or REPO), start_new_session=True)
-        self.pid = self.popen.pid
-
-    def output(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
-        """Stop the process by PID and return its exit code."""
-        for s, t in ((sig, timeout_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            if self.popen.poll() is not None:
-                break
-            try:
-                os.kill(self.pid, s)
-            except ProcessLookupError:
-                break
-            try:
-                self.popen.wait(t)
-            except subprocess.TimeoutExpired:
-                continue
-        rc = self.popen.wait(5)
-        self._log.close()
-        return rc
+        super().__init__(args, log_path, env=env, cwd=cwd or REPO)
 
 
 @pytest.fixture
