@@ -52,15 +52,19 @@ class ChildProcess:
         """The last ``n`` non-blank lines of its output."""
         return [ln for ln in self.output().splitlines() if ln.strip()][-n:]
 
-    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0, grace_s: float = 3.0) -> int:
-        """End the child by PID: ``sig`` and up to ``timeout_s``, then SIGTERM and SIGKILL with ``grace_s`` each."""
+    def stop(self, sig: int | None = signal.SIGINT, timeout_s: float = 10.0, grace_s: float = 3.0) -> int:
+        """End the child by PID: ``sig`` and up to ``timeout_s``, then SIGTERM and SIGKILL with ``grace_s`` each.
+
+        ``sig=None`` sends nothing first, only waits ``timeout_s`` (for a child already told to end, e.g. by EOF).
+        """
         for s, t in ((sig, timeout_s), (signal.SIGTERM, grace_s), (signal.SIGKILL, grace_s)):
             if self.popen.poll() is not None:
                 break
-            try:
-                os.kill(self.pid, s)
-            except ProcessLookupError:
-                break
+            if s is not None:
+                try:
+                    os.kill(self.pid, s)
+                except ProcessLookupError:
+                    break
             try:
                 self.popen.wait(t)
             except subprocess.TimeoutExpired:

@@ -11,15 +11,14 @@ Its logs and state go to the test's temp directory (``--state-basedir``, cwd). E
 """
 from __future__ import annotations
 
-import os
 import re
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
+from firmware_py.child import ChildProcess
 from firmware_py.geo import global_from_ned
 from tests.conftest import PYTHON, free_udp_port, wait_until
 from tests.fwproc import firmware_args, sitl_args
@@ -39,20 +38,11 @@ HOME = (38.40, -9.30)
 LEGS = ((30.0, 0.0, 5.0), (30.0, 30.0, 10.0), (0.0, 30.0, 5.0))
 
 
-class MavproxyShell:
+class MavproxyShell(ChildProcess):
     """``mavproxy.py`` as a child process: commands in through a pipe, everything it prints into a log file."""
 
     def __init__(self, args: list[str], cwd: Path):
-        self.log_path = cwd / "mavproxy.out"
-        self._log = open(self.log_path, "wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.popen = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=self._log, stderr=subprocess.STDOUT,
-                                      cwd=str(cwd), env=env, start_new_session=True)
-        self.pid = self.popen.pid
-
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
+        super().__init__(args, cwd / "mavproxy.out", cwd=cwd, stdin=subprocess.PIPE)
 
     def send(self, line: str) -> int:
         """Type one command; returns the output length before it, for ``wait`` to look only after it."""
@@ -74,22 +64,7 @@ class MavproxyShell:
             self.popen.stdin.close()
         except OSError:
             pass
-        for sig, t in ((None, 10.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-            if self.popen.poll() is not None:
-                break
-            if sig is not None:
-                try:
-                    os.kill(self.pid, sig)
-                except ProcessLookupError:
-                    break
-            try:
-                self.popen.wait(t)
-            except subprocess.TimeoutExpired:
-                continue
-        rc = self.popen.wait(5)
-        self._log.close()
-        return rc
-
+        return super().stop(None, timeout_s=10.0, grace_s=5.0)
 
 def write_wpl(path: Path) -> list[tuple[float, float, float]]:
     """A QGC WPL 110 file: home (seq 0) and the legs, depth as negative altitude relative to home; returns
