@@ -84,21 +84,9 @@ def parse_cyclictest(out: str, interval_us: int) -> dict | None:
         m = re.match(r"# Max Latencies:\s+(\d+)", line)
         if m:
             max_us = float(m.group(1))
-    n = sum(hist.values()) + overflow
-    if n == 0:
+    if sum(hist.values()) + overflow == 0:
         return None
-
-    def pct(p: float) -> float:
-        rank = max(1, int(n * p / 100.0 + 0.999999))
-        acc = 0
-        for us in sorted(hist):
-            acc += hist[us]
-            if acc >= rank:
-                return float(us)
-        return max_us
-
-    return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
-            **_late(hist, overflow, interval_us), "hist": hist, "overflow": overflow}
+    return {**_summary(hist, overflow, max_us, interval_us), "hist": hist, "overflow": overflow}
 
 
 def cyclictest(interval_us: int, seconds: float, cpu: int | None, priority: int = 50) -> dict | None:
@@ -139,6 +127,11 @@ def _merge_cyclictest(runs: list[dict], interval_us: int) -> dict | None:
             hist[us] = hist.get(us, 0) + c
     overflow = sum(r["overflow"] for r in runs)
     max_us = max(r["max_us"] for r in runs)
+    return {**_summary(hist, overflow, max_us, interval_us), "runs": len(runs)}
+
+
+def _summary(hist: dict[int, int], overflow: int, max_us: float, interval_us: int) -> dict:
+    """p50/p99/p99.9/max (us), sample count, late samples and missed deadlines of a cyclictest histogram."""
     n = sum(hist.values()) + overflow
 
     def pct(p: float) -> float:
@@ -151,7 +144,7 @@ def _merge_cyclictest(runs: list[dict], interval_us: int) -> dict | None:
         return max_us
 
     return {"p50_us": pct(50), "p99_us": pct(99), "p999_us": pct(99.9), "max_us": max_us, "samples": n,
-            **_late(hist, overflow, interval_us), "runs": len(runs)}
+            **_late(hist, overflow, interval_us)}
 
 
 # --- the loop against the plant -----------------------------------------------------------------------------
