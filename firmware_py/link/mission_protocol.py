@@ -109,15 +109,22 @@ class MissionProtocol:
     def _is_plain_mission(m) -> bool:
         return getattr(m, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
 
-    # --- upload -------------------------------------------------------------------------------------------
-    def _on_count(self, m, wall_s: float) -> None:
-        sysid, compid = m.get_srcSystem(), m.get_srcComponent()
+    def _refused(self, m, sysid: int, compid: int) -> bool:
+        """Refuse a request that would change the mission: not the plain mission type (UNSUPPORTED), or while
+        another ground station is uploading (DENIED). Returns True when refused (the ACK is sent)."""
         if not self._is_plain_mission(m):
             self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
-            return
+            return True
         up = self.upload
         if up is not None and (up.sysid, up.compid) != (sysid, compid):
             self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)     # someone else is uploading
+            return True
+        return False
+
+    # --- upload -------------------------------------------------------------------------------------------
+    def _on_count(self, m, wall_s: float) -> None:
+        sysid, compid = m.get_srcSystem(), m.get_srcComponent()
+        if self._refused(m, sysid, compid):
             return
         if m.count > ms.MAX_WAYPOINTS + 1:
             self.upload = None
@@ -243,12 +250,7 @@ class MissionProtocol:
     # --- clear and current --------------------------------------------------------------------------------
     def _on_clear_all(self, m, wall_s: float) -> None:
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
-        if not self._is_plain_mission(m):
-            self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
-            return
-        up = self.upload
-        if up is not None and (up.sysid, up.compid) != (sysid, compid):
-            self._ack(sysid, compid, mavlink.MAV_MISSION_DENIED)
+        if self._refused(m, sysid, compid):
             return
         self.upload = None
         self._replace([self.store.home], sysid, compid)
