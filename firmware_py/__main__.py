@@ -126,7 +126,7 @@ class Firmware:
 
     def __init__(self, args):
         # cheap checks first: a bad command line is refused before numpy and pymavlink are imported
-        from .hal.urls import LinkOpenError, check_url
+        from .hal.urls import DEFAULT_SIM_URL, LinkOpenError, check_url
         self.args = args
         home = _parse_home(args.home)
         if not 1 <= args.sysid <= 255:
@@ -137,7 +137,7 @@ class Firmware:
             raise UsageError(f"--duration {args.duration}: must be > 0 s")
         mode = None if args.mode is None else _parse_mode(args.mode)
         assignments = _param_assignments(args.param)
-        sim_url = args.sim or DEFAULT_SIM_URL
+        sim_url = DEFAULT_SIM_URL if args.sim is None else args.sim
         try:
             check_url(sim_url, "--sim")
             check_url(args.gcs, "--gcs")

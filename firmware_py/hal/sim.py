@@ -36,11 +36,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from ..clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
 from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
 from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
-from .urls import LinkOpenError, check_url
+from .urls import DEFAULT_SIM_URL, LinkOpenError, check_url
 
 __all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL"]
 
-DEFAULT_SIM_URL = "udpout:127.0.0.1:4560"
 
 _ODO_ID = mavlink.MAVLINK_MSG_ID_ODOMETRY                     # 331
 _HB_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT

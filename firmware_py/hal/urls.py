@@ -9,7 +9,9 @@ from __future__ import annotations
 import os
 import stat
 
-__all__ = ["LinkOpenError", "check_url"]
+__all__ = ["LinkOpenError", "check_url", "DEFAULT_SIM_URL"]
+
+DEFAULT_SIM_URL = "udpout:127.0.0.1:4560"     # the plant (python -m sitl listens on udpin:127.0.0.1:4560)
 
 _NET_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
 

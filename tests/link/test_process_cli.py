@@ -1,6 +1,11 @@
 """``python -m firmware_py`` refuses bad arguments and files with one line naming the problem, exit code 2."""
 from __future__ import annotations
 
+import errno
+import socket
+
+import pytest
+
 from tests.conftest import PYTHON
 
 FW = [PYTHON, "-m", "firmware_py"]
@@ -31,6 +36,7 @@ def cases(tmp_path):
         (["--home", "38.4"], "--home"),
         (["--sim", "nonsense"], "--sim"),
         (["--sim", "udpout:127.0.0.1"], "--sim"),
+        (["--sim", ""], "--sim"),
         (["--gcs", "/etc/hostname"], "--gcs"),
         (["--mode", "FLY"], "--mode"),
         (["--mode", "77"], "--mode"),
@@ -65,3 +71,23 @@ def test_help_exits_0(spawn):
     for opt in ("--sim", "--gcs", "--params", "--param", "--gains", "--home", "--lockstep", "--realtime",
                 "--rate", "--perf", "--controller", "--arm", "--mode", "--cpu", "--fifo"):
         assert opt in out
+
+
+def test_default_plant_url_is_udp_4560(spawn, udp_port):
+    # without --sim the firmware calls the plant at its documented default, udpout:127.0.0.1:4560
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        try:
+            sock.bind(("127.0.0.1", 4560))
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                pytest.skip("127.0.0.1:4560 is in use on this machine")
+            raise
+        sock.settimeout(20.0)
+        p = spawn(FW + ["--gcs", f"udpout:127.0.0.1:{udp_port}", "--duration", "3"], name="default-sim")
+        data, _ = sock.recvfrom(4096)          # the 1 Hz HEARTBEAT to the plant, or the zero command
+        assert data[0] == 0xFD                   # a MAVLink 2 frame
+        assert p.popen.wait(30) == 0, p.output()
+        assert "stopped (duration)" in p.output()
+    finally:
+        sock.close()
