@@ -21,8 +21,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .lqr import LQR_SPECS, LqrDesign, design_all, evaluate_lqr
 from .lqr import check as check_lqr
 from .models import DesignModels, ModelError, paper_models, sitl_models

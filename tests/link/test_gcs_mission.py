@@ -217,7 +217,7 @@ def test_out_of_sequence_item_is_invalid_sequence(bench):
     old = core_points(bench)
     items = table1_global()
     bench.gcs.mav.mission_count_send(1, 1, len(items), 0)
-    m = bench.expect("MISSION_REQUEST_INT")
+    bench.expect("MISSION_REQUEST_INT")
     bench.send_item(items[0], 0)
     bench.expect("MISSION_REQUEST_INT", lambda m: m.seq == 1)
     bench.send_item(items[3], 3)                                   # skips 1 and 2

@@ -7,7 +7,6 @@ import math
 import subprocess
 import sys
 import tomllib
-from pathlib import Path
 
 import control
 import numpy as np
