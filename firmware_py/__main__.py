@@ -225,7 +225,8 @@ class Firmware:
             Task("failsafe", PLANT_CHECK_HZ, 300.0, self._supervise, wall=True),
             Task("perf", 1.0, 1000.0, self._report, wall=True),
         )
-        self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6)
+        self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6,
+                                    spin_max_s=self.params.get("LOOP_SPIN_MAX_US") * 1e-6, period_s=1.0 / rate)
         # task budgets are checked against the task's own CPU time: in lockstep the reply's sendto wakes the plant,
         # which preempts us inside the call when both share a CPU; its step is not the control task's work
         self.sched = Scheduler(tasks, rate, self.clock, self.perf, timer=task_clock)
@@ -271,8 +272,11 @@ class Firmware:
         """Slow path: process parameters that change the loop while it runs."""
         if name == "LOOP_RATE" and not self.lockstep:
             self.sched.set_rate(value)
+            self.clock.lead.set_period(1.0 / value)
         elif name == "LOOP_SPIN_US":
-            self.clock.spin_s = value * 1e-6
+            self.clock.lead.set_floor(value * 1e-6)
+        elif name == "LOOP_SPIN_MAX_US":
+            self.clock.lead.set_max(value * 1e-6, self.sched.period_s)
         elif name == "PLANT_TIMEOUT":
             self.plant.timeout_s = value
         elif name == "LINK_RATE":
@@ -339,6 +343,13 @@ class Firmware:
         self.plant.close()
 
 
+    def _spin_report(self) -> dict:
+        """The wall-clock loop's spin lead (``clock.SpinLead``): floor, cap, the lead at the end and its largest."""
+        lead = self.clock.lead
+        return {"adaptive": lead.adaptive, "floor_us": lead.floor_s * 1e6, "cap_us": lead.cap_s * 1e6,
+                "lead_us": lead.lead_s * 1e6, "lead_max_us": lead.lead_max_s * 1e6,
+                "sleep_overshoot_p99_us": lead.q_s * 1e6}
+
     def report(self) -> dict:
         """Every figure of the run (``--perf-json``): timing, CPU, memory, link counters."""
         d = self.perf.as_dict()
@@ -352,6 +363,7 @@ class Firmware:
             "t0_wall_s": self.sched.t0, "period_s": self.sched.period_s,
             "tick_log": self.perf.tick_log(),
             "realtime_setup": self.realtime_applied,
+            "spin": self._spin_report(),
             "plant": {"rx": h.plant_rx, "bad": h.plant_bad, "dup": h.plant_dup, "back": h.plant_back,
                       "timeouts": h.plant_timeouts, **self.plant.counters},
             "gcs": {"tx_msgs": self.gcs.mav.total_packets_sent, **self.gcs.stats.as_dict()},

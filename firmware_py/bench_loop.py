@@ -148,7 +148,8 @@ def _summary(hist: dict[int, int], overflow: int, max_us: float, interval_us: in
 
 
 # --- the loop against the plant -----------------------------------------------------------------------------
-def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, plant_cpu: int | None) -> dict:
+def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, plant_cpu: int | None,
+               params: tuple[str, ...] = ()) -> dict:
     plant_port, gcs_port = _free_port(), _free_port()
     pj = workdir / f"loop{rate_hz}.json"
     plant_args = [PY, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{plant_port}", "--realtime",
@@ -160,6 +161,8 @@ def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, 
                "POSHOLD", "--fifo", "--duration", str(seconds), "--perf-json", str(pj)]
     if fw_cpu is not None:
         fw_args += ["--cpu", str(fw_cpu)]
+    for p in params:
+        fw_args += ["--param", p]
     plant = _Child(plant_args, workdir, f"sitl{rate_hz}")
     fw = _Child(fw_args, workdir, f"fw{rate_hz}")
     try:
@@ -177,8 +180,8 @@ def _loop_once(rate_hz: int, seconds: float, workdir: Path, fw_cpu: int | None, 
 
 def _merge_loop(runs: list[dict]) -> dict:
     """One summary of several firmware runs at one rate (histograms and counters added)."""
-    from .perf import Histogram
-    h = Histogram()
+    from .perf import WAKE_BINS_PER_DECADE, Histogram
+    h = Histogram(bins_per_decade=WAKE_BINS_PER_DECADE)
     for d in runs:
         h.merge_counts(d["wake_hist_counts"], d["wake_max_us"])
     ticks = sum(d["ticks"] for d in runs)
@@ -192,7 +195,12 @@ def _merge_loop(runs: list[dict]) -> dict:
             "gc_collections": sum(d["gc_collections"] for d in runs),
             "rss_growth_kib": max(d["rss_growth_kib"] for d in runs), "seconds": wall, "runs": len(runs),
             "fifo": all(d["realtime_setup"]["fifo"] for d in runs), "cpu": runs[0]["realtime_setup"]["cpu"],
-            "control_avg_us": sum(d["tasks"][0]["avg_us"] * d["ticks"] for d in runs) / ticks if ticks else 0.0}
+            "control_avg_us": sum(d["tasks"][0]["avg_us"] * d["ticks"] for d in runs) / ticks if ticks else 0.0,
+            # the spin lead (clock.SpinLead): its largest in any piece, and its mean at the end of the pieces
+            "spin_adaptive": all(d["spin"]["adaptive"] for d in runs),
+            "spin_lead_max_us": max(d["spin"]["lead_max_us"] for d in runs),
+            "spin_lead_us": sum(d["spin"]["lead_us"] for d in runs) / len(runs),
+            "sleep_overshoot_p99_us": sum(d["spin"]["sleep_overshoot_p99_us"] for d in runs) / len(runs)}
 
 
 def loop_plan(quick: bool = False, rates=RATES) -> dict[int, tuple[float, int]]:
@@ -206,13 +214,14 @@ def loop_plan(quick: bool = False, rates=RATES) -> dict[int, tuple[float, int]]:
     return plan
 
 
-def loop_part(plan: dict[int, tuple[float, int]] | None = None, workdir: Path | None = None) -> dict:
+def loop_part(plan: dict[int, tuple[float, int]] | None = None, workdir: Path | None = None,
+              params: tuple[str, ...] = ()) -> dict:
     """The wall-clock loop at each rate of ``plan`` (default ``loop_plan()``) beside cyclictest at the same
     interval; keyed by rate (str).
 
     The host of a virtual machine steals CPU time in bursts of seconds, so the two are interleaved in pieces
     (loop, cyclictest, loop, cyclictest, ...) of ``seconds / pieces`` each, and each side's pieces are added up:
-    both see the same weather.
+    both see the same weather. ``params`` (``NAME=VALUE``) go to each firmware run as ``--param``.
     """
     plan = loop_plan() if plan is None else plan
     cpus = allowed_cpus()
@@ -226,7 +235,7 @@ def loop_part(plan: dict[int, tuple[float, int]] | None = None, workdir: Path | 
             piece = seconds / pieces
             fw_runs, ct_runs = [], []
             for _ in range(pieces):
-                fw_runs.append(_loop_once(rate, piece, wd, fw_cpu, plant_cpu))
+                fw_runs.append(_loop_once(rate, piece, wd, fw_cpu, plant_cpu, params))
                 ct_runs.append(cyclictest(interval, piece, fw_cpu))
             r = _merge_loop(fw_runs)
             ct = _merge_cyclictest(ct_runs, interval)
@@ -361,12 +370,12 @@ def format_table(res: dict) -> str:
     loop = res.get("loop")
     if loop:
         lines.append(f"{'loop':<8}{'p50_us':>9}{'p99_us':>9}{'p99.9_us':>10}{'max_us':>10}{'missed':>8}"
-                     f"{'ticks':>8}{'cpu_%':>7}{'gc':>4}{'rss_kib':>8}{'ct_p99':>8}{'ratio':>7}")
+                     f"{'ticks':>8}{'cpu_%':>7}{'gc':>4}{'rss_kib':>8}{'lead_us':>8}{'ct_p99':>8}{'ratio':>7}")
         for rate, r in loop.items():
             ct = r["cyclictest_p99_us"]
             lines.append(f"{rate + ' Hz':<8}{r['wake_p50_us']:>9.1f}{r['wake_p99_us']:>9.1f}{r['wake_p999_us']:>10.1f}"
                          f"{r['wake_max_us']:>10.1f}{r['missed']:>8}{r['ticks']:>8}{r['cpu_percent']:>7.1f}"
-                         f"{r['gc_collections']:>4}{r['rss_growth_kib']:>8}"
+                         f"{r['gc_collections']:>4}{r['rss_growth_kib']:>8}{r['spin_lead_us']:>8.0f}"
                          + (f"{ct:>8.0f}{r['p99_ratio']:>7.2f}" if ct is not None else f"{'absent':>8}{'-':>7}"))
     ls = res.get("lockstep")
     if ls:
@@ -384,11 +393,13 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
-def run_parts(parts=("loop", "lockstep", "plant"), quick: bool = False) -> dict:
-    """Run the named parts; ``quick`` runs each briefly (a smoke check of a few seconds)."""
+def run_parts(parts=("loop", "lockstep", "plant"), quick: bool = False, rates=RATES,
+              params: tuple[str, ...] = ()) -> dict:
+    """Run the named parts; ``quick`` runs each briefly (a smoke check of a few seconds); ``rates`` and
+    ``params`` (firmware ``--param NAME=VALUE``) apply to the loop part."""
     res: dict = {}
     if "loop" in parts:
-        res["loop"] = loop_part(loop_plan(quick))
+        res["loop"] = loop_part(loop_plan(quick, rates), params=tuple(params))
     if "lockstep" in parts:
         res["lockstep"] = lockstep_part(sim_s=60.0 if quick else 600.0)
     if "plant" in parts:
@@ -402,8 +413,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="every part briefly (a few seconds each)")
     ap.add_argument("--part", action="append", choices=("loop", "lockstep", "plant"),
                     help="run only this part (repeatable)")
+    ap.add_argument("--rate", action="append", type=int, choices=RATES,
+                    help="loop part: only this rate, Hz (repeatable; default all)")
+    ap.add_argument("--param", action="append", metavar="NAME=VALUE", default=[],
+                    help="loop part: a firmware parameter for every run (repeatable), e.g. LOOP_SPIN_MAX_US=0")
     args = ap.parse_args(argv)
-    res = run_parts(tuple(args.part or ("loop", "lockstep", "plant")), quick=args.quick)
+    from .__main__ import UsageError, _param_assignments
+    try:
+        _param_assignments(args.param)
+    except UsageError as e:
+        ap.error(str(e))
+    res = run_parts(tuple(args.part or ("loop", "lockstep", "plant")), quick=args.quick,
+                    rates=tuple(args.rate or RATES), params=tuple(args.param))
     if args.json:
         res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets(res)]
         print(json.dumps(res, indent=1))

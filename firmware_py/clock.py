@@ -1,5 +1,6 @@
 """Clocks for the fixed-rate loop; the scheduler never reads time any other way.
 
+- ``SpinLead``        how long before a deadline to stop sleeping: a floor plus the online p99 of the sleep's overshoot
 - ``MonotonicClock``  wall-clock mode: ``time.monotonic`` seconds; ``sleep_until`` sleeps, then spins to the deadline
 - ``FakeClock``       tests: time moves only when told to (``sleep_until`` jumps, plus injected lateness)
 - ``LockstepClock``   lockstep mode: vehicle time is the plant's ODOMETRY ``time_usec``; classifies each stamp
@@ -13,7 +14,7 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["MonotonicClock", "FakeClock", "LockstepClock", "STAMP_NEW", "STAMP_DUPLICATE", "STAMP_BACKWARDS",
+__all__ = ["SpinLead", "MonotonicClock", "FakeClock", "LockstepClock", "STAMP_NEW", "STAMP_DUPLICATE", "STAMP_BACKWARDS",
            "realtime_setup"]
 
 STAMP_NEW = 0          # time_usec later than the last one: one control tick
@@ -21,26 +22,127 @@ STAMP_DUPLICATE = 1    # equal to the last one: the plant re-sent a state (our r
 STAMP_BACKWARDS = 2    # earlier than the last one: the plant was restarted or reset
 
 
-class MonotonicClock:
-    """Wall clock for the real-time loop.
+class SpinLead:
+    """How long before a deadline the loop stops sleeping: a fixed floor plus the kernel's recent wake-up lateness.
 
-    ``sleep_until(t)`` sleeps until ``spin_s`` before ``t`` and then busy-waits: the kernel's timer slack and
-    wake-up latency (about 60-200 us here) then no longer land on the deadline. Measured on this 2-core machine
-    at 100 Hz: sleep alone gives a p99 wake-up lateness of about 190 us, sleep + a 250 us spin about 3 us
-    (with SCHED_FIFO), at the cost of ``spin_s`` of CPU per tick (2.5 % at 100 Hz, 25 % at 1 kHz).
+    The loop asks the kernel to wake it ``lead_s`` before the deadline and spins the rest. The lead must cover
+    the kernel's (and, in a virtual machine, the host's) wake-up lateness, which changes with the host's load:
+    on this machine the p99 of a 100 Hz sleep came back 100-200 us late in quiet hours and 600-900 us late in
+    busy ones (a vCPU that idles halts, and the host takes that long to run it again). A fixed 250 us lead then
+    lands the loop's p99 on the host's figure; spinning a fixed 1.5 ms costs 15 % of a core at 100 Hz in every
+    hour. This estimates the p99 of the sleep's overshoot online and uses ``floor + p99`` as the lead, capped:
+
+        q <- q + eta * p        if overshoot > q      (stochastic-approximation quantile: at equilibrium
+        q <- q - eta * (1 - p)  otherwise              a fraction 1 - p of the overshoots lies above q)
+        lead = min(cap, floor_s + q)
+
+    with p = 0.99 and eta = 100 us (q climbs 99 us per overshoot above it and falls 1 us per one below, i.e.
+    100 us per second at 100 Hz; it rides up to one step above the true p99). It starts at the cap and comes
+    down, so the seconds the estimate takes to settle cost CPU, not late wake-ups. ``cap_s`` (``LOOP_SPIN_MAX_US``,
+    and at most half the period, so the loop sleeps at least half of every tick and SCHED_FIFO's throttling at
+    95 % of a CPU never engages) bounds the CPU it can cost, and q never exceeds what the cap lets it use (a host
+    stall of seconds does not leave it minutes to come down); the floor holds even above the cap.
+    ``cap_s <= floor_s`` gives the fixed lead ``floor_s``. Plain floats: an update allocates nothing.
 
     Usage::
 
-        clock = MonotonicClock(spin_s=250e-6)
-        t = clock.now()
-        clock.sleep_until(t + 0.02)
+        lead = SpinLead(floor_s=250e-6, cap_s=2e-3, period_s=0.01)
+        wake_at = deadline - lead.lead_s
+        ...                                   # sleep until wake_at, read the clock
+        lead.update(woke - wake_at)
     """
-    __slots__ = ("spin_s",)
+    __slots__ = ("floor_s", "max_s", "cap_s", "q_s", "lead_s", "lead_max_s")
 
-    def __init__(self, spin_s: float = 250e-6):
+    P = 0.99          # the quantile of the overshoot the lead covers
+    ETA_S = 100e-6    # step of the quantile estimate, s
+
+    def __init__(self, floor_s: float = 250e-6, cap_s: float = 2e-3, period_s: float = 0.02):
+        if not floor_s >= 0.0:
+            raise ValueError(f"floor_s must be >= 0, got {floor_s!r}")
+        if not cap_s >= 0.0:
+            raise ValueError(f"cap_s must be >= 0, got {cap_s!r}")
+        if not period_s > 0.0:
+            raise ValueError(f"period_s must be > 0, got {period_s!r}")
+        self.floor_s = float(floor_s)
+        self.max_s = float(cap_s)
+        self.cap_s = 0.0
+        self.q_s = 0.0            # estimate of the sleep overshoot's p99, s
+        self.lead_s = 0.0
+        self.lead_max_s = 0.0     # largest lead used since start, s
+        self.set_period(period_s)
+        if self.adaptive:         # start at the cap and come down: no late wake-up while the estimate settles
+            self.q_s = self.cap_s - self.floor_s if self.cap_s > self.floor_s else 0.0
+            self._apply()
+
+    @property
+    def adaptive(self) -> bool:
+        return self.max_s > self.floor_s
+
+    def set_period(self, period_s: float) -> None:
+        """The loop's period changed: the cap is at most half of it."""
+        half = 0.5 * period_s
+        self.cap_s = self.max_s if self.max_s < half else half
+        self._apply()
+
+    def set_floor(self, floor_s: float) -> None:
+        self.floor_s = float(floor_s)
+        self._apply()
+
+    def set_max(self, cap_s: float, period_s: float) -> None:
+        self.max_s = float(cap_s)
+        self.set_period(period_s)
+
+    def update(self, overshoot_s: float) -> None:
+        """One sleep came back ``overshoot_s`` after the time asked for."""
+        if overshoot_s > self.q_s:
+            q = self.q_s + self.ETA_S * self.P
+            room = self.cap_s - self.floor_s
+            if q > room:
+                q = room if room > 0.0 else 0.0
+            self.q_s = q
+        else:
+            q = self.q_s - self.ETA_S * (1.0 - self.P)
+            self.q_s = q if q > 0.0 else 0.0
+        self._apply()
+
+    def _apply(self) -> None:
+        lead = self.floor_s
+        if self.max_s > self.floor_s:           # adaptive; the floor always holds, the cap bounds the rest
+            lead += self.q_s
+            top = self.cap_s if self.cap_s > self.floor_s else self.floor_s
+            if lead > top:
+                lead = top
+        self.lead_s = lead
+        if lead > self.lead_max_s:
+            self.lead_max_s = lead
+
+
+class MonotonicClock:
+    """Wall clock for the real-time loop.
+
+    ``sleep_until(t)`` sleeps until ``lead.lead_s`` before ``t`` and then busy-waits, so the kernel's timer slack
+    and wake-up latency no longer land on the deadline; each sleep's overshoot feeds ``SpinLead``, which keeps
+    the lead just above the wake-up lateness of the last seconds. Measured on this 2-core machine at 100 Hz with
+    SCHED_FIFO against the plant, host busy (``docs/performance.md``): a fixed 250 us lead gave a p99 lateness of
+    1259 us for 4.6 % of a core, the adaptive lead 193 us for 19.4 %; on a quiet host a fixed 250 us gives about 3 us.
+
+    Usage::
+
+        clock = MonotonicClock(spin_s=250e-6, spin_max_s=2e-3, period_s=0.01)
+        t = clock.now()
+        clock.sleep_until(t + 0.01)
+    """
+    __slots__ = ("lead",)
+
+    def __init__(self, spin_s: float = 250e-6, spin_max_s: float = 0.0, period_s: float = 0.02):
         if not spin_s >= 0.0:
             raise ValueError(f"spin_s must be >= 0, got {spin_s!r}")
-        self.spin_s = float(spin_s)
+        self.lead = SpinLead(spin_s, spin_max_s, period_s)
+
+    @property
+    def spin_s(self) -> float:
+        """The lead of the next sleep, s."""
+        return self.lead.lead_s
 
     @staticmethod
     def now() -> float:
@@ -49,9 +151,11 @@ class MonotonicClock:
 
     def sleep_until(self, t_s: float) -> None:
         """Return at or just after ``t_s`` (monotonic s); returns at once if it has passed."""
-        remaining = t_s - time.monotonic() - self.spin_s
+        wake_s = t_s - self.lead.lead_s
+        remaining = wake_s - time.monotonic()
         if remaining > 0.0:
             time.sleep(remaining)
+            self.lead.update(time.monotonic() - wake_s)
         while time.monotonic() < t_s:
             pass
 

@@ -19,7 +19,7 @@ import math
 import time
 from array import array
 
-__all__ = ["Histogram", "TaskStats", "Perf", "task_clock"]
+__all__ = ["WAKE_BINS_PER_DECADE", "Histogram", "TaskStats", "Perf", "task_clock"]
 
 # Task run times and the loop's busy time are CPU time of the loop's thread (clock_gettime(CLOCK_THREAD_CPUTIME_ID),
 # about 0.5 us a call here), not wall time. Measured in a lockstep run with plant and autopilot on one CPU: the
@@ -32,12 +32,16 @@ __all__ = ["Histogram", "TaskStats", "Perf", "task_clock"]
 # HIL_ACTUATOR_CONTROLS latency (lockstep), which are all measured on the wall clock.
 task_clock = time.thread_time
 
+# The wake-up histogram since start is read against cyclictest's exact microseconds (issue 6): 200 bins per decade
+# report a percentile at most 1.2 % high (1,202 counters); the 1 Hz window keeps the default 20 (at most 12 % high).
+WAKE_BINS_PER_DECADE = 200
+
 
 class Histogram:
     """Counts of durations (us) in log-spaced bins; percentiles are read as the upper edge of a bin.
 
     Bin 0 holds x < lo_us, bin i (1 <= i <= n) holds lo * 10**((i-1)/bpd) <= x < lo * 10**(i/bpd), bin n+1
-    holds x >= hi_us. With 20 bins per decade a percentile is reported at most 12 % high and never low
+    holds x >= hi_us. With 20 bins per decade a percentile is reported at most 12 % high (200: 1.2 %) and never low
     (the exact maximum is kept separately and caps every percentile).
     """
     __slots__ = ("counts", "n", "max_us", "lo_us", "hi_us", "bpd", "_nbins", "_edges")
@@ -172,7 +176,7 @@ class Perf:
     def __init__(self, rate_hz: float):
         self.rate_hz = float(rate_hz)
         self.tasks: list[TaskStats] = []
-        self.wake_hist = Histogram()          # wake-up lateness since start, us
+        self.wake_hist = Histogram(bins_per_decade=WAKE_BINS_PER_DECADE)   # wake-up lateness since start, us
         self.wake_win = Histogram()           # the same, current 1 Hz window
         self.latency_hist = Histogram()       # lockstep: ODOMETRY received -> HIL_ACTUATOR_CONTROLS sent, us
         self.ticks = 0                        # control ticks since start

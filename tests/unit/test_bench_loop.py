@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from firmware_py.bench_loop import _merge_cyclictest, _merge_loop, cyclictest_args, parse_cyclictest, targets
-from firmware_py.perf import Histogram
+from firmware_py.perf import WAKE_BINS_PER_DECADE, Histogram
 
 
 def cyclictest_output(hist: dict[int, int], overflow: int = 0, max_us: int = 0) -> str:
@@ -45,18 +45,22 @@ def test_overflows_count_as_late_and_merge_adds_runs():
 
 
 def test_merge_loop_runs():
-    def run(values, missed, wall, cpu):
-        h = Histogram()
+    def run(values, missed, wall, cpu, lead_us=300.0):
+        h = Histogram(bins_per_decade=WAKE_BINS_PER_DECADE)
         for v in values:
             h.add(v)
         return {"wake_hist_counts": h.counts, "wake_max_us": h.max_us, "ticks": len(values), "missed": missed,
                 "slips": missed, "wall_s": wall, "cpu_s": cpu, "overruns": 0, "gc_collections": 0,
-                "rss_growth_kib": 4, "realtime_setup": {"fifo": True, "cpu": 1}, "tasks": [{"avg_us": 50.0}]}
-    m = _merge_loop([run([5.0] * 99 + [900.0], 0, 2.0, 0.1), run([5.0] * 100, 2, 2.0, 0.3)])
+                "rss_growth_kib": 4, "realtime_setup": {"fifo": True, "cpu": 1}, "tasks": [{"avg_us": 50.0}],
+                "spin": {"adaptive": True, "floor_us": 250.0, "cap_us": 2000.0, "lead_us": lead_us,
+                         "lead_max_us": 2000.0 if lead_us > 1000 else lead_us, "sleep_overshoot_p99_us": lead_us - 250}}
+    m = _merge_loop([run([5.0] * 99 + [900.0], 0, 2.0, 0.1, 1250.0), run([5.0] * 100, 2, 2.0, 0.3, 350.0)])
     assert m["ticks"] == 200 and m["missed"] == 2 and m["missed_fraction"] == pytest.approx(2 / 202)
     assert m["cpu_percent"] == pytest.approx(10.0)
-    assert 5.0 <= m["wake_p50_us"] <= 5.7 and m["wake_max_us"] == 900.0
+    assert 5.0 <= m["wake_p50_us"] <= 5.0 * 1.012 and m["wake_max_us"] == 900.0
     assert m["runs"] == 2 and m["fifo"] and m["rss_growth_kib"] == 4
+    assert m["spin_adaptive"] and m["spin_lead_max_us"] == 2000.0 and m["spin_lead_us"] == pytest.approx(800.0)
+    assert m["sleep_overshoot_p99_us"] == pytest.approx(550.0)
 
 
 def test_targets_met_and_short():

@@ -52,7 +52,7 @@ def test_deadlines_are_absolute_no_drift_with_late_wakeups_and_work():
     assert perf.slips == 0 and perf.missed == 0
     assert perf.ticks == 1001
     assert perf.wake_hist.n == 1001
-    assert 300 <= perf.wake_hist.percentile(99) <= 300 * 1.13
+    assert 300 <= perf.wake_hist.percentile(99) <= 300 * 1.012   # 200 bins per decade: at most 1.2 % high
 
 
 def test_stall_is_one_slip_and_resync_without_burst():
