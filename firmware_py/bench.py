@@ -454,19 +454,23 @@ def main(argv: list[str] | None = None) -> int:
     parts = [p for p in PARTS if getattr(args, p)] or list(PARTS)
     res: dict = {}
     text = []
+    targets: list = []
     if "core" in parts:
         steps = args.steps or (10_000 if args.quick else 100_000)
         core = core_part(steps)
-        res.update(core)
+        res.update(core)                 # the core issue's keys at the top level, as `--core --json` prints them
+        res["core"] = dict(core)         # and under "core", beside "loop", "lockstep", ... (issue 6)
         res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in core_targets(core)]
+        targets += core_targets(core)
         text.append(_format_core(core))
     others = tuple(p for p in parts if p != "core")
     if others:
         from firmware_py import bench_loop
         loop = bench_loop.run_parts(others, quick=args.quick)
         res.update(loop)
-        res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in bench_loop.targets(loop)]
+        targets += bench_loop.targets(loop)
         text.append(bench_loop.format_table(loop))
+    res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
     print(json.dumps(res, indent=1) if args.json else "\n\n".join(text))
     return 0
 

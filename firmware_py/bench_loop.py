@@ -322,17 +322,9 @@ def plant_part(seconds: float = 2.0) -> dict:
 
 # --- targets --------------------------------------------------------------------------------------------------
 def targets(res: dict) -> list[tuple[str, bool | None, str]]:
-    """(target, met (None: not measured), figure) for each issue-6 target found in ``res``."""
+    """(target, met (None: not measured), figure) for each issue-6 process target found in ``res`` (the control
+    step's targets are ``bench.core_targets``)."""
     out = []
-    core = res.get("core")
-    if core:
-        for ctl in ("pid", "lqr"):
-            k = f"{ctl}_step_us_median"
-            if k in core:
-                out.append((f"{ctl.upper()} control step <= 10 us median", core[k] <= 10.0, f"{core[k]:.2f} us"))
-        if "alloc_bytes_per_step" in core:
-            b = core["alloc_bytes_per_step"]
-            out.append(("0 bytes allocated per step", b == 0, f"{b} B"))
     loop = res.get("loop", {})
     r = loop.get("100")
     if r:

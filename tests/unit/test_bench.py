@@ -34,6 +34,9 @@ def test_bench_core_json_prints_the_figures():
     assert res["steps"] == 1000 and res["alloc_bytes_per_step"] == 0
     assert res["plain_numpy_pid_alloc_peak_bytes"] > 0       # the plain version does allocate
     assert {t["target"] for t in res["core_targets"]} >= {"0 bytes allocated per step"}
+    assert res["core"]["pid_step_us_median"] == res["pid_step_us_median"]     # also under "core" (issue 6)
+    assert res["core"]["alloc_bytes_per_step"] == 0
+    assert {t["target"] for t in res["targets"]} >= {"0 bytes allocated per step"}
 
 
 def test_bench_refuses_bad_arguments_in_one_line():
