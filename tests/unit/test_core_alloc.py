@@ -1,4 +1,5 @@
-"""The full step (guidance + controller + allocation + saturation) allocates nothing and triggers no GC.
+"""The full step (guidance + controller + allocation + saturation) allocates nothing and triggers no GC, in AUTO
+(every waypoint switch and the start of station keeping) and in every other mode, disarmed included.
 
 A Table 1 flight against the paper's linear models is recorded first (tests/unit/paper_plant.py); its states are
 replayed into a fresh core under tracemalloc: warm-up, ``reset_peak()``, 10,000 steps that include every
@@ -121,3 +122,32 @@ def test_step_allocates_nothing_and_runs_no_gc(controller):
     assert core.reached_count == 4 and core.mission_complete     # every switch happened while traced
     assert extra - harness == 0, f"{extra - harness} bytes allocated over {STEPS} steps"
     assert gc_runs == 0
+
+
+OTHER_MODES = [("STABILIZE", Mode.STABILIZE), ("ALT_HOLD", Mode.ALT_HOLD), ("GUIDED", Mode.GUIDED),
+               ("SURFACE", Mode.SURFACE), ("POSHOLD", Mode.POSHOLD), ("MANUAL", Mode.MANUAL), ("DISARMED", None)]
+
+
+@pytest.mark.parametrize("controller", ["pid", "lqr"])
+@pytest.mark.parametrize("name,mode", OTHER_MODES, ids=[n for n, _ in OTHER_MODES])
+def test_every_other_mode_allocates_nothing(controller, name, mode):
+    # the recorded flight's states (the vehicle moving, turning and diving) fed to a core in each other mode
+    rows = _record(controller)
+    warm, traced = rows[:WARMUP], rows[WARMUP:WARMUP + 3000]
+    harness, _ = _traced_peak(_noop, VehicleState(), warm, traced)
+    core = _core(controller)
+    st = core.state
+    (st.time_us, st.x, st.y, st.z, st.phi, st.theta, st.psi, st.u, st.v, st.w, st.p, st.q, st.r) = rows[0]
+    if mode is None:
+        core.arm(False)
+    else:
+        if mode == Mode.GUIDED:
+            assert core.set_guided_target(40.0, -20.0, 5.0)
+        assert core.set_mode(mode) and core.mode == mode
+    extra, gc_runs = _traced_peak(core.step, core.state, warm, traced)
+    assert extra - harness == 0, f"{name}: {extra - harness} bytes allocated over {len(traced)} steps"
+    assert gc_runs == 0
+    if mode in (Mode.MANUAL, None):
+        assert not core.out.thrust_n.any()               # idle / disarmed: exactly zero thrust
+    else:
+        assert core.out.thrust_n.any()                   # the mode's loops did run
