@@ -6,7 +6,8 @@
 - ``wait_heartbeat``: locks onto the first vehicle (not a GCS) and its system/component ids.
 - Mission micro-protocol: ``upload_mission`` (MISSION_COUNT, answer each MISSION_REQUEST_INT/MISSION_REQUEST,
   MISSION_ACK), ``download_mission`` (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item with retries),
-  ``clear_mission``; seq 0 is home on the wire.
+  ``clear_mission``; seq 0 is home on the wire when the vehicle announces ArduPilot (``home_on_wire``), the
+  first waypoint otherwise (the mission protocol's own numbering, PX4's).
 - Commands (COMMAND_LONG, retried with ``confirmation`` until COMMAND_ACK): ``arm``, ``set_mode`` (ArduSub mode
   names), ``start_mission``, ``get_home``; parameters: ``param_list``, ``param_get``, ``param_set``.
 - Every failure raises ``LinkError`` with a one-line reason (no vehicle, refused, timed out).
@@ -137,6 +138,7 @@ class VehicleClient:
         self.hooks: list = []                        # fn(msg) for every message from the vehicle, in order
         self.armed = False
         self.custom_mode = -1
+        self.home_on_wire = True           # until a HEARTBEAT says otherwise (wait_heartbeat)
         self.system_status = 0
         self._grow_rcvbuf()
         if recorder is not None:
@@ -265,6 +267,8 @@ class VehicleClient:
         self.target_system, self.target_component = hb.get_srcSystem(), hb.get_srcComponent()
         self.armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self.custom_mode, self.system_status = hb.custom_mode, hb.system_status
+        # ArduPilot numbers home as mission item 0 and the waypoints from 1; other autopilots from 0
+        self.home_on_wire = hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
         self.send_heartbeat()
         return hb
 
@@ -321,10 +325,13 @@ class VehicleClient:
 
     # -- mission -------------------------------------------------------------------------------------------------
     def upload_mission(self, mission: Mission, home: Home, timeout_s: float = 15.0) -> int:
-        """Upload home (seq 0) and the waypoints; returns the item count sent (N + 1)."""
-        items = [dict(frame=FRAME_GLOBAL, command=16, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
-                      x=int(round(home.lat_deg * _GLOBAL_SCALE)), y=int(round(home.lon_deg * _GLOBAL_SCALE)),
-                      z=float(home.alt_m))]
+        """Upload home (seq 0, to an ArduPilot vehicle) and the waypoints; returns the item count sent (N + 1, or N
+        without home)."""
+        items = []
+        if self.home_on_wire:
+            items.append(dict(frame=FRAME_GLOBAL, command=16, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                              x=int(round(home.lat_deg * _GLOBAL_SCALE)), y=int(round(home.lon_deg * _GLOBAL_SCALE)),
+                              z=float(home.alt_m)))
         items += [to_wire(it) for it in mission.items]
         count = len(items)
         mtype = mavlink.MAV_MISSION_TYPE_MISSION
@@ -366,7 +373,8 @@ class VehicleClient:
                                                 it["param4"], it["x"], it["y"], it["z"], mtype)
 
     def download_mission(self, timeout_s: float = 15.0) -> tuple[Home | None, Mission]:
-        """Download the mission; home from seq 0 (None when the vehicle holds no items)."""
+        """Download the mission; home from seq 0 of an ArduPilot vehicle, else from HOME_POSITION (None when the
+        vehicle holds no items, or sends no home)."""
         mtype = mavlink.MAV_MISSION_TYPE_MISSION
         cnt = None
         for _ in range(4):
@@ -399,11 +407,16 @@ class VehicleClient:
         items = []
         for seq in range(cnt.count):
             m = got[seq]
-            if seq == 0:
+            if seq == 0 and self.home_on_wire:
                 it = from_wire(m)
                 home = Home(it.x, it.y, it.z)
             else:
                 items.append(from_wire(m))
+        if not self.home_on_wire and items:
+            try:
+                home = self.get_home()
+            except LinkError:
+                home = None
         return home, Mission(items=tuple(items), home=home, source=self.url)
 
     def clear_mission(self, timeout_s: float = 3.0) -> None:

@@ -122,7 +122,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         # Setting AUTO first would start the mission a ground-station round trip before MISSION_START, a
         # vehicle-time gap that grows with the lockstep speed-up.
         client.arm(True)
-        tracker = _Tracker(n, res, progress, points, station_keep_s)
+        tracker = _Tracker(n, res, progress, points, station_keep_s, first_seq=1 if client.home_on_wire else 0)
         client.hooks.append(tracker)     # sees every message, also those consumed inside the waits below
         client.start_mission()
         hb = client.wait("HEARTBEAT", 5.0, "vehicle heartbeat after MISSION_START",
@@ -188,8 +188,10 @@ class _Tracker:
     loop rate, is the control tick it happened at.
     """
 
-    def __init__(self, n: int, res: RunResult, progress: Progress, points, station_keep_s: float):
+    def __init__(self, n: int, res: RunResult, progress: Progress, points, station_keep_s: float,
+                 first_seq: int = 1):
         self.n, self.res, self.progress, self.points = n, res, progress, points
+        self.shift = 1 - first_seq       # wire seq + shift = waypoint number 1..n (first_seq 0: no home item)
         self.station_keep_s = station_keep_s
         self.pending: list = []
         self.reached: set[int] = set()
@@ -205,13 +207,15 @@ class _Tracker:
                 self.started = True
                 self.pending.append("start")
         elif t == "MISSION_ITEM_REACHED":
-            if self.started and 1 <= msg.seq <= n and msg.seq not in self.reached:
-                self.reached.add(msg.seq)
-                self.pending.append(msg.seq)
-                self.current = min(msg.seq + 1, n)
+            wp = msg.seq + self.shift
+            if self.started and 1 <= wp <= n and wp not in self.reached:
+                self.reached.add(wp)
+                self.pending.append(wp)
+                self.current = min(wp + 1, n)
         elif t == "MISSION_CURRENT":
-            if self.started and 1 <= msg.seq <= n and len(self.reached) < n:
-                self.current = max(self.current, msg.seq)
+            wp = msg.seq + self.shift
+            if self.started and 1 <= wp <= n and len(self.reached) < n:
+                self.current = max(self.current, wp)
         elif t == "ACTUATOR_OUTPUT_STATUS":
             self.thrusts = tuple(msg.actuator[:4])
         elif t == "LOCAL_POSITION_NED":

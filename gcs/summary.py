@@ -95,11 +95,13 @@ def load_flight(path: str | Path) -> Flight:
     gcs_items: dict[int, object] = {}
     count = 0
     home_pos = None
+    first = 1                     # wire seq of the first waypoint: 1 on ArduPilot (home is item 0), else 0
     for m in read_tlog(path):
         typ = m.get_type()
         src = m.get_srcSystem()
         if typ == "HEARTBEAT" and m.type != mavlink.MAV_TYPE_GCS and not fl.vehicle_sysid:
             fl.vehicle_sysid = src
+            first = 1 if m.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 0
         from_vehicle = src == fl.vehicle_sysid and src != 255
         if not from_vehicle:
             if typ == "MISSION_COUNT" and getattr(m, "mission_type", 0) == 0:
@@ -134,8 +136,9 @@ def load_flight(path: str | Path) -> Flight:
                 and m.result == mavlink.MAV_RESULT_ACCEPTED and math.isnan(fl.start_s) and "start" not in pending:
             pending.append("start")
         elif typ == "MISSION_ITEM_REACHED":
-            if m.seq not in {s for s, _ in fl.reached} and m.seq not in pending:
-                pending.append(m.seq)
+            wp = m.seq + 1 - first                    # waypoint number, 1..N
+            if wp not in {s for s, _ in fl.reached} and wp not in pending:
+                pending.append(wp)
         elif typ == "PARAM_VALUE":
             fl.params[m.param_id] = float(m.param_value)
         elif typ == "NAMED_VALUE_FLOAT":
@@ -152,9 +155,9 @@ def load_flight(path: str | Path) -> Flight:
             fl.reached.append((ev, last_stamp))
     fl.end_s = last_stamp
     fl.home = home_pos
-    if home_pos is None and 0 in gcs_items:
+    if home_pos is None and first == 1 and 0 in gcs_items:
         fl.home = (gcs_items[0].x / 1e7, gcs_items[0].y / 1e7, gcs_items[0].z)
-    for seq in range(1, count):
+    for seq in range(first, count):
         it = gcs_items.get(seq)
         if it is None:
             break

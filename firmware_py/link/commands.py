@@ -185,14 +185,13 @@ class CommandHandler:
 
     def _mission_start(self, p, m):
         link = self.link
-        n = link.missions.store.count - 1
-        if n == 0:
+        if link.missions.store.count == 1:
             link.statustext(mavlink.MAV_SEVERITY_WARNING, "Mission start refused: no mission")
             return mavlink.MAV_RESULT_DENIED, None
-        first = _int(p[0], 0, n) if _set(p[0]) else 0
+        # param1: the first item on the wire's numbering (ArduPilot: 1..N, 0 meaning 1; generic: 0..N-1)
+        first = _int(p[0], 0, link.missions.wire_count() - 1) if _set(p[0]) else 0
         if first is None:
             return mavlink.MAV_RESULT_DENIED, None
-        first = max(first, 1)
         result = self.set_mode(MODE_AUTO, "AUTO")
         if result == mavlink.MAV_RESULT_ACCEPTED:
             link.missions.set_current(first)

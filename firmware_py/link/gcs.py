@@ -60,8 +60,8 @@ LINK_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("MIS_MAX_DIST", 5000.0, "m", 1.0, 100000.0,
              "Farthest horizontal distance of a waypoint from home"),
     ParamDef("GCS_ARDUPILOT", 1.0, "", 0.0, 1.0,
-             "HEARTBEAT autopilot: 1 MAV_AUTOPILOT_ARDUPILOTMEGA (ground stations show ArduSub mode names), "
-             "0 MAV_AUTOPILOT_GENERIC", True),
+             "HEARTBEAT autopilot: 1 MAV_AUTOPILOT_ARDUPILOTMEGA (ground stations show ArduSub mode names; home "
+             "is mission item 0), 0 MAV_AUTOPILOT_GENERIC (the waypoints are items 0..N-1)", True),
 )
 
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT

@@ -9,8 +9,12 @@
   so a failed or interrupted upload leaves the old mission untouched
 - download: MISSION_REQUEST_LIST -> MISSION_COUNT; then MISSION_REQUEST_INT / MISSION_REQUEST for any item, in
   any order and any number at once (MAVProxy asks for all of them together): each is answered on its own
-- MISSION_CLEAR_ALL, MISSION_SET_CURRENT, MISSION_CURRENT (seq = core.current_seq + 1, item 0 being home) and
+- MISSION_CLEAR_ALL, MISSION_SET_CURRENT, MISSION_CURRENT (the core's current waypoint) and
   MISSION_ITEM_REACHED(seq) each time the core accepts a waypoint (``core.reached_count`` increments)
+- numbering on the wire follows the autopilot the HEARTBEAT announces: ArduPilot's (GCS_ARDUPILOT = 1, the
+  default) has home as item 0 and the waypoints from 1 (an uploaded item 0 is taken as home and ignored); a generic
+  autopilot's (GCS_ARDUPILOT = 0, the mission protocol's own convention, PX4's) has the waypoints from 0 and home
+  outside the mission. The store always holds home at 0: wire seq = store seq - 1 + ``_home_on_wire()``
 - only the plain mission (MAV_MISSION_TYPE_MISSION): fence and rally transfers get MAV_MISSION_UNSUPPORTED
 
 Legacy float items: a MISSION_ITEM received during an upload is taken like a MISSION_ITEM_INT, and the
@@ -85,6 +89,14 @@ class MissionProtocol:
         }
 
     # --- helpers ------------------------------------------------------------------------------------------
+    def _home_on_wire(self) -> int:
+        """1 when home is mission item 0 on the wire (ArduPilot), 0 when the waypoints start at 0 (generic)."""
+        return 1 if self.link.ardupilot else 0
+
+    def wire_count(self) -> int:
+        """The mission's item count on the wire."""
+        return self.store.count - 1 + self._home_on_wire()
+
     def _ack(self, sysid: int, compid: int, result: int, mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION) -> None:
         self.link.mav.mission_ack_send(sysid, compid, result, mission_type)
 
@@ -126,11 +138,12 @@ class MissionProtocol:
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
         if self._refused(m, sysid, compid):
             return
-        if m.count > ms.MAX_WAYPOINTS + 1:
+        most = ms.MAX_WAYPOINTS + self._home_on_wire()
+        if m.count > most:
             self.upload = None
             self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)
             self.link.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                 f"Mission upload refused: {m.count} items, at most {ms.MAX_WAYPOINTS + 1}")
+                                 f"Mission upload refused: {m.count} items, at most {most}")
             return
         if m.count == 0:                 # an empty upload clears the mission (mission protocol: count 0)
             self.upload = None
@@ -138,6 +151,8 @@ class MissionProtocol:
             return
         self.store.limits = self._limits()
         self.upload = _Upload(sysid, compid, m.count, wall_s)   # a repeated COUNT from the same GCS restarts
+        if not self._home_on_wire():
+            self.upload.items.append(self.store.home)           # the store's item 0; wire item k is its k + 1
         self._request(self.upload, wall_s)
 
     def _on_item(self, m, wall_s: float) -> None:
@@ -164,8 +179,9 @@ class MissionProtocol:
             self._fail(up, mavlink.MAV_MISSION_INVALID_SEQUENCE, f"item {m.seq} while expecting {up.next_seq}")
             return
         try:
-            item = self.store.decode(m.seq, m.frame, m.command, (m.param1, m.param2, m.param3, m.param4),
-                                     m.x, m.y, m.z, is_int=is_int, autocontinue=m.autocontinue)
+            item = self.store.decode(m.seq + 1 - self._home_on_wire(), m.frame, m.command,
+                                     (m.param1, m.param2, m.param3, m.param4), m.x, m.y, m.z, is_int=is_int,
+                                     autocontinue=m.autocontinue, wire_seq=m.seq)
         except MissionItemError as e:
             self._fail(up, e.result, str(e))
             return
@@ -228,7 +244,7 @@ class MissionProtocol:
         if not self._is_plain_mission(m):
             self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
             return
-        self.link.mav.mission_count_send(sysid, compid, self.store.count, mavlink.MAV_MISSION_TYPE_MISSION)
+        self.link.mav.mission_count_send(sysid, compid, self.wire_count(), mavlink.MAV_MISSION_TYPE_MISSION)
 
     def _on_request(self, m, wall_s: float) -> None:
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
@@ -236,12 +252,14 @@ class MissionProtocol:
             self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
             return
         # downloads are stateless: any request is served from the active mission, even during an upload
-        if not 0 <= m.seq < self.store.count:
+        if not 0 <= m.seq < self.wire_count():
             self._ack(sysid, compid, mavlink.MAV_MISSION_INVALID_SEQUENCE)
             return
         is_int = m.get_type() == "MISSION_REQUEST_INT"
-        f = self.store.item_fields(m.seq, is_int=is_int)
-        f["current"] = 1 if m.seq == self.link.core.current_seq + 1 else 0
+        seq = m.seq + 1 - self._home_on_wire()          # the store's
+        f = self.store.item_fields(seq, is_int=is_int)
+        f["seq"] = m.seq
+        f["current"] = 1 if seq == self.link.core.current_seq + 1 else 0
         send = self.link.mav.mission_item_int_send if is_int else self.link.mav.mission_item_send
         send(sysid, compid, f["seq"], f["frame"], f["command"], f["current"], f["autocontinue"],
              f["param1"], f["param2"], f["param3"], f["param4"], f["x"], f["y"], f["z"],
@@ -256,13 +274,15 @@ class MissionProtocol:
         self._replace([self.store.home], sysid, compid)
 
     def set_current(self, seq: int) -> bool:
-        """Make MAVLink item ``seq`` (1..N; 0 means 1, the first waypoint) the active one. False if out of range."""
+        """Make MAVLink item ``seq`` the active one (ArduPilot numbering: 1..N, 0 means 1, the first waypoint;
+        generic: 0..N-1). False if out of range."""
         n = self.store.count - 1
-        if seq == 0 and n > 0:
+        h = self._home_on_wire()
+        if h and seq == 0 and n > 0:
             seq = 1
-        if not 1 <= seq <= n:
+        if not h <= seq < n + h:
             return False
-        self.link.core.set_current(seq - 1)
+        self.link.core.set_current(seq - h)
         self._current_seen = -2
         return True
 
@@ -284,10 +304,11 @@ class MissionProtocol:
             state = mavlink.MISSION_STATE_PAUSED
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
-        seq = core.current_seq + 1 if n > 0 else 0
-        if seq > n:
-            seq = n
-        self.link.mav.mission_current_send(seq, store.count, state, 1 if core.mode == MAV_MODE_AUTO else 0)
+        h = self._home_on_wire()
+        seq = core.current_seq + h if n > 0 else 0
+        if seq > n - 1 + h:
+            seq = n - 1 + h if n > 0 else 0
+        self.link.mav.mission_current_send(seq, n + h, state, 1 if core.mode == MAV_MODE_AUTO else 0)
 
     def poll_events(self) -> None:
         """MISSION_ITEM_REACHED for every waypoint accepted since the last call; MISSION_CURRENT on a change."""
@@ -299,9 +320,10 @@ class MissionProtocol:
             if 0 < new <= 16:
                 # waypoints are accepted in order, so the ones since the last poll end at last_reached_seq
                 last = core.last_reached_seq
+                h = self._home_on_wire()
                 for k in range(new - 1, -1, -1):
                     if last - k >= 0:
-                        self.link.guarded_send(self.link.mav.mission_item_reached_send, last - k + 1)
+                        self.link.guarded_send(self.link.mav.mission_item_reached_send, last - k + h)
             self._current_seen = -2
         if core.current_seq != self._current_seen:
             self._current_seen = core.current_seq

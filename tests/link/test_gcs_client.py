@@ -93,6 +93,26 @@ def test_global_formats_round_trip(vehicle, tmp_path, ext):
         assert abs(x.x - y.x) <= 1.01e-7 and abs(x.y - y.y) <= 1.01e-7 and abs(x.z - y.z) < 1e-4
 
 
+def test_a_generic_autopilot_gets_no_home_item(vehicle, tmp_path):
+    # GCS_ARDUPILOT = 0: the vehicle numbers the waypoints from 0; the client follows the HEARTBEAT's autopilot
+    _ok(gcs_cli(vehicle, "param", "set", "GCS_ARDUPILOT", "0"))
+    try:
+        _ok(gcs_cli(vehicle, "upload", str(table1_path())))
+        with VehicleClient(vehicle) as c:
+            c.wait_heartbeat(20)
+            assert not c.home_on_wire
+            c.conn.mav.mission_request_list_send(c.target_system, c.target_component, 0)
+            assert c.wait("MISSION_COUNT", 5.0, "MISSION_COUNT").count == 4      # the four waypoints, no home
+            home, m = c.download_mission()
+        assert home is not None and abs(home.lat_deg - HOME.lat_deg) < 1e-7     # from HOME_POSITION
+        _same_local(load_mission(table1_path()).local_points(), m.local_points(), 0.02)
+        out = tmp_path / "back.toml"
+        _ok(gcs_cli(vehicle, "download", str(out)))
+        _same_local(load_mission(table1_path()).local_points(), load_mission(out).local_points(), 0.02)
+    finally:
+        _ok(gcs_cli(vehicle, "param", "set", "GCS_ARDUPILOT", "1"))
+
+
 def _download_in_process(url):
     with VehicleClient(url) as c:
         c.wait_heartbeat(20)

@@ -382,3 +382,64 @@ def test_a_download_during_an_upload_serves_the_active_mission(bench):
     m = bench.expect("MISSION_ITEM_INT")
     assert (m.seq, m.x, m.z) == (4, table1_global()[4]["x"], 0.0)
     assert bench.link.missions.upload is not None and len(core_points(bench)) == 4
+
+
+# ------------------------------------------------------------------ generic autopilot: waypoints from seq 0
+@pytest.fixture
+def generic(bench):
+    """GCS_ARDUPILOT = 0: the mission protocol's own numbering (PX4's), no home item on the wire."""
+    bench.params.set("GCS_ARDUPILOT", 0.0)
+    return bench
+
+
+def test_generic_numbering_upload_download_round_trip(generic):
+    b = generic
+    items = [global_item(*p, param2=3.0) for p in TABLE1]        # no home item: seq 0 is the first waypoint
+    assert b.upload(items) == mavlink.MAV_MISSION_ACCEPTED
+    assert_table1_in_core(b, radius=3.0)
+    assert b.expect("STATUSTEXT", lambda m: m.text == "Mission accepted: 4 waypoints")
+    got = b.download()
+    assert [m.seq for m in got] == [0, 1, 2, 3]
+    for sent, m in zip(items, got):
+        assert (m.frame, m.x, m.y, m.z, m.param2) == (sent["frame"], sent["x"], sent["y"], sent["z"], 3.0)
+    assert [m.current for m in got] == [1, 0, 0, 0]               # the first waypoint is the current one
+    b.gcs.mav.mission_request_int_send(1, 1, 4, 0)                  # one past the end
+    assert b.expect("MISSION_ACK").type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+
+
+def test_generic_numbering_current_start_reached_and_errors(generic):
+    b = generic
+    assert b.upload([local_item(*p) for p in TABLE1]) == mavlink.MAV_MISSION_ACCEPTED
+    b.flush()
+    b.gcs.mav.mission_set_current_send(1, 1, 2)
+    cur = b.expect("MISSION_CURRENT", lambda m: m.seq == 2)
+    assert cur.total == 4 and b.core.current_seq == 2
+    b.gcs.mav.mission_set_current_send(1, 1, 4)                     # no item 4 of 0..3
+    assert b.expect("STATUSTEXT", lambda m: "no such item" in m.text)
+    assert b.core.current_seq == 2
+    b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert b.command(mavlink.MAV_CMD_MISSION_START, 0, 0).result == mavlink.MAV_RESULT_ACCEPTED
+    assert b.core.current_seq == 0                                  # MISSION_START 0: the first waypoint
+    assert b.command(mavlink.MAV_CMD_MISSION_START, 4, 0).result == mavlink.MAV_RESULT_DENIED
+    b.flush()
+    st = b.core.state
+    n, e, d = TABLE1[0]
+    st.x, st.y, st.z = n, e, d
+    b.core.step(0.02)
+    assert b.expect("MISSION_ITEM_REACHED").seq == 0
+    assert b.expect("MISSION_CURRENT", lambda m: m.seq == 1).total == 4
+    # an error names the item by its number on the wire
+    items = [local_item(*p) for p in TABLE1]
+    items[1] = {**items[1], "z": 5000.0}
+    assert b.upload(items) == mavlink.MAV_MISSION_INVALID_PARAM7
+    assert b.expect("STATUSTEXT", lambda m: m.text.startswith("Mission upload failed: item 1:"))
+    assert len(core_points(b)) == 4                                 # the old mission stays
+
+
+def test_generic_numbering_capacity(generic):
+    from firmware_py.mission import store as ms
+    b = generic
+    b.gcs.mav.mission_count_send(1, 1, ms.MAX_WAYPOINTS + 1, 0)     # one more waypoint than the core holds
+    assert b.expect("MISSION_ACK").type == mavlink.MAV_MISSION_NO_SPACE
+    b.gcs.mav.mission_count_send(1, 1, ms.MAX_WAYPOINTS, 0)         # exactly as many: requested from seq 0
+    assert b.expect("MISSION_REQUEST_INT").seq == 0

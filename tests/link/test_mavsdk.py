@@ -166,13 +166,18 @@ def test_mavsdk_changes_modes_with_a_generic_autopilot(spawn):
         assert vehicle.autopilot_type() != Autopilot.ARDUPILOT
         heartbeat(obs, lambda m: m.autopilot == mavlink.MAV_AUTOPILOT_GENERIC and m.custom_mode == 19, 10)
         mission = MissionRaw(vehicle)
-        mission.upload_mission(mission_items())       # item 0 is home on this vehicle whatever the autopilot type
+        legs = mission_items()[1:]                    # a generic autopilot's mission has no home item
+        for i, it in enumerate(legs):
+            it.seq, it.current = i, int(i == 0)
+        mission.upload_mission(legs)
+        got = mission.download_mission()
+        assert [(g.seq, g.x, g.y, g.z) for g in got] == [(it.seq, it.x, it.y, it.z) for it in legs]
         action = Action(vehicle)
         action.arm()
         mission.start_mission()
         hb = heartbeat(obs, lambda m: m.custom_mode == 3, 10)                     # AUTO
         assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        assert wait_until(lambda: mission.mission_progress().current == 1, 10)   # flying to the first leg
+        assert wait_until(lambda: mission.mission_progress().current == 0, 10)   # flying to the first leg
         action.hold()
         heartbeat(obs, lambda m: m.custom_mode == 16, 10)                         # POSHOLD
         action.disarm()
