@@ -362,11 +362,13 @@ def format_table(res: dict) -> str:
     loop = res.get("loop")
     if loop:
         lines.append(f"{'loop':<8}{'p50_us':>9}{'p99_us':>9}{'p99.9_us':>10}{'max_us':>10}{'missed':>8}"
-                     f"{'ticks':>8}{'cpu_%':>7}{'gc':>4}{'rss_kib':>8}{'lead_us':>8}{'ct_p99':>8}{'ratio':>7}")
+                     f"{'ticks':>8}{'overrun':>8}{'cpu_%':>7}{'gc':>4}{'rss_kib':>8}{'lead_us':>8}{'ct_p99':>8}"
+                     f"{'ratio':>7}")
         for rate, r in loop.items():
             ct = r["cyclictest_p99_us"]
             lines.append(f"{rate + ' Hz':<8}{r['wake_p50_us']:>9.1f}{r['wake_p99_us']:>9.1f}{r['wake_p999_us']:>10.1f}"
-                         f"{r['wake_max_us']:>10.1f}{r['missed']:>8}{r['ticks']:>8}{r['cpu_percent']:>7.1f}"
+                         f"{r['wake_max_us']:>10.1f}{r['missed']:>8}{r['ticks']:>8}{r['overruns']:>8}"
+                         f"{r['cpu_percent']:>7.1f}"
                          f"{r['gc_collections']:>4}{r['rss_growth_kib']:>8}{r['spin_lead_us']:>8.0f}"
                          + (f"{ct:>8.0f}{r['p99_ratio']:>7.2f}" if ct is not None else f"{'absent':>8}{'-':>7}"))
     ls = res.get("lockstep")

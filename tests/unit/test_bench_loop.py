@@ -5,7 +5,8 @@ import shutil
 
 import pytest
 
-from firmware_py.bench_loop import _merge_cyclictest, _merge_loop, cyclictest_args, parse_cyclictest, targets
+from firmware_py.bench_loop import (_merge_cyclictest, _merge_loop, cyclictest_args, format_table, parse_cyclictest,
+                                    targets)
 from firmware_py.perf import WAKE_BINS_PER_DECADE, Histogram
 
 
@@ -90,3 +91,23 @@ def test_cyclictest_command_line():
         assert args is None
     else:
         assert args[1:] == ["-q", "-m", "-p", "40", "-i", "20000", "-l", "150", "-h", "100000", "-a", "1"]
+
+
+def test_format_table_prints_each_rate_and_each_target():
+    loop_r = {"wake_p50_us": 3.7, "wake_p99_us": 109.6, "wake_p999_us": 1023.3, "wake_max_us": 2439.0, "missed": 0,
+              "ticks": 5995, "overruns": 7, "cpu_percent": 18.2, "gc_collections": 0, "rss_growth_kib": 64,
+              "spin_lead_us": 1727.0, "cyclictest_p99_us": 1163.0, "p99_ratio": 0.094, "seconds": 60.0,
+              "cyclictest": {"missed": 8, "samples": 6000}}
+    run = {"realtime_factor": 57.7, "sim_s": 600.0, "latency_p50_us": 56.0, "latency_p99_us": 316.0,
+           "gc_collections": 0, "rss_growth_kib": 4, "plant_link_msgs_per_s": 5767.0, "gcs_link_msgs_per_s": 4167.0}
+    res = {"loop": {"100": loop_r},
+           "lockstep": {"runs": {"pid": run}, "realtime_factor": {"pid": 57.7}, "realtime_factor_unpinned": 26.4,
+                        "cpu": 0, "sim_s": 600.0, "gc_collections": 0, "rss_growth_kib": 4},
+           "plant_rk4_steps_per_s": 30349.0}
+    text = format_table(res)
+    row = next(ln for ln in text.splitlines() if ln.startswith("100 Hz"))
+    assert row.split() == ["100", "Hz", "3.7", "109.6", "1023.3", "2439.0", "0", "5995", "7", "18.2", "0", "64",
+                           "1727", "1163", "0.09"]
+    assert "lockstep pid: 57.7x real time" in text and "plant RK4: 30349 steps/s" in text
+    assert "[met] 100 Hz: p99 wake-up <= cyclictest p99: 109.6 us vs 1163 us" in text
+    assert "[met] lockstep Table 1 at 50 Hz, PID: >= 50x real time: 57.7x" in text
