@@ -54,6 +54,7 @@ class SpinLead:
     __slots__ = ("floor_s", "max_s", "cap_s", "q_s", "lead_s", "lead_max_s")
 
     P = 0.99          # the quantile of the overshoot the lead covers
+    MAX_DUTY = 0.5    # the lead is at most this fraction of the period
     ETA_S = 100e-6    # step of the quantile estimate, s
 
     def __init__(self, floor_s: float = 250e-6, cap_s: float = 2e-3, period_s: float = 0.02):
@@ -79,8 +80,8 @@ class SpinLead:
         return self.max_s > self.floor_s
 
     def set_period(self, period_s: float) -> None:
-        """The loop's period changed: the cap is at most half of it."""
-        half = 0.5 * period_s
+        """The loop's period changed: the cap is at most ``MAX_DUTY`` of it."""
+        half = self.MAX_DUTY * period_s
         self.cap_s = self.max_s if self.max_s < half else half
         self._apply()
 
