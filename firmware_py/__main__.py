@@ -253,6 +253,8 @@ class Firmware:
         self.plant.check(self.wall())
 
     def _report(self, dt_s: float) -> None:
+        if not self.lockstep:
+            self.perf.spin_lead_us = self.clock.lead.lead_s * 1e6
         if self.perf.report(self.wall()) > 0:                     # overruns in the window just closed
             self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING, that window's worst
 

@@ -10,7 +10,8 @@
 
 Nothing here grows while the loop runs: counts live in lists sized at construction. The ground-station link reads
 the plain attributes ``loop_hz``, ``load``, ``wake_p50_us``, ``wake_p99_us``, ``wake_max_us``, ``overruns``,
-``slips``, ``missed``, ``ticks``, ``gc_count`` (the values of the last 1 Hz window; totals for the counters).
+``slips``, ``missed``, ``ticks``, ``gc_count``, ``spin_lead_us`` (the values of the last 1 Hz window; totals for
+the counters).
 """
 from __future__ import annotations
 
@@ -194,6 +195,7 @@ class Perf:
         self.wake_p50_us = 0.0
         self.wake_p99_us = 0.0
         self.wake_max_us = 0.0
+        self.spin_lead_us = 0.0               # the wall-clock loop's spin lead, us (set by its owner; 0 in lockstep)
         self._win_t0 = math.nan
         self._win_ticks = 0
         self._win_busy_s = 0.0

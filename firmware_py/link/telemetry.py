@@ -62,6 +62,7 @@ PERF_NAMES: tuple[tuple[str, str], ...] = (
     ("OVERRUNS", "overruns"),        # task runs over budget since start
     ("SLIPS", "slips"),              # late-by-a-period ticks since start (schedule resynced)
     ("GC_COUNT", "gc_count"),        # garbage collections since start
+    ("SPIN_LEAD", "spin_lead_us"),   # the wall-clock loop's spin lead (clock.SpinLead), us; 0 in lockstep
 )
 
 _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL

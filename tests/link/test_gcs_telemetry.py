@@ -158,12 +158,14 @@ def test_perf_values_as_named_value_floats(bench):
     bench.perf.loop_hz = 49.5
     bench.perf.wake_p99_us = 123.0
     bench.perf.gc_count = 2
+    bench.perf.spin_lead_us = 750.0
     bench.flush()
     got = {}
     while len(got) < len(PERF_NAMES):
         m = bench.expect("NAMED_VALUE_FLOAT")
         got[m.name] = m.value
     assert got["LOOP_HZ"] == 49.5 and got["WAKE_P99"] == 123.0 and got["GC_COUNT"] == 2.0
+    assert got["SPIN_LEAD"] == 750.0
     assert set(got) == {n for n, _ in PERF_NAMES}
 
 

@@ -101,6 +101,10 @@ def test_wall_clock_loop_no_drift_no_burst_after_stall(spawn, tmp_path):
         bound = max(bound, 2.0 * ref["p99_us"], ref["max_us"])
     assert d["wake_p99_us"] < bound, (d["wake_p99_us"], ref and {k: ref[k] for k in ("p50_us", "p99_us", "max_us")})
     assert d["gc_collections"] == 0
+    # the spin lead adapted within its bounds: at least LOOP_SPIN_US, at most LOOP_SPIN_MAX_US (below T/2 here)
+    spin = d["spin"]
+    assert spin["adaptive"] and spin["floor_us"] == 250.0 and spin["cap_us"] == 2000.0
+    assert 250.0 <= spin["lead_us"] <= spin["lead_max_us"] <= 2000.0
 
 
 def test_lockstep_mission_without_garbage_collection(spawn, tmp_path):
