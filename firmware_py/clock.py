@@ -14,8 +14,8 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["SpinLead", "MonotonicClock", "FakeClock", "LockstepClock", "STAMP_NEW", "STAMP_DUPLICATE", "STAMP_BACKWARDS",
-           "realtime_setup"]
+__all__ = ["SpinLead", "MonotonicClock", "FakeClock", "LockstepClock", "STAMP_NEW", "STAMP_DUPLICATE",
+           "STAMP_BACKWARDS", "realtime_setup"]
 
 STAMP_NEW = 0          # time_usec later than the last one: one control tick
 STAMP_DUPLICATE = 1    # equal to the last one: the plant re-sent a state (our reply was lost)
@@ -27,7 +27,7 @@ class SpinLead:
 
     The loop asks the kernel to wake it ``lead_s`` before the deadline and spins the rest. The lead must cover
     the kernel's (and, in a virtual machine, the host's) wake-up lateness, which changes with the host's load:
-    on this machine the p99 of a 100 Hz sleep came back 100-200 us late in quiet hours and 600-900 us late in
+    on this machine the p99 of a 100 Hz sleep came back 100-200 us late in quiet hours and 600-1600 us late in
     busy ones (a vCPU that idles halts, and the host takes that long to run it again). A fixed 250 us lead then
     lands the loop's p99 on the host's figure; spinning a fixed 1.5 ms costs 15 % of a core at 100 Hz in every
     hour. This estimates the p99 of the sleep's overshoot online and uses ``floor + p99`` as the lead, capped:

@@ -20,7 +20,7 @@ PROCESS_PARAMS: tuple[ParamDef, ...] = (
              "state is one tick and this is only the nominal period."),
     ParamDef("LOOP_SPIN_US", 250.0, "us", 0.0, 5000.0,
              "The loop sleeps until at least this long before each deadline, then spins: wake-up lateness of a "
-             "few us instead of the kernel's 60-900 us, for this much CPU per tick.", integer=True),
+             "few us instead of the kernel's 60-1600 us, for this much CPU per tick.", integer=True),
     ParamDef("LOOP_SPIN_MAX_US", 2000.0, "us", 0.0, 20000.0,
              "The lead grows past LOOP_SPIN_US by the online p99 of the kernel's wake-up lateness, up to this "
              "(and at most half the period); 0 or at most LOOP_SPIN_US keeps the lead fixed.", integer=True),
