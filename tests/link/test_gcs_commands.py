@@ -13,14 +13,6 @@ NAN = float("nan")
 CMD = mavlink
 
 
-@pytest.fixture
-def bench():
-    b = LinkBench()
-    b.connect()
-    yield b
-    b.close()
-
-
 def _upload_table1(b: LinkBench) -> None:
     assert b.upload([home_item()] + [global_item(*p) for p in TABLE1]) == mavlink.MAV_MISSION_ACCEPTED
 

@@ -13,14 +13,6 @@ HEADER = struct.Struct("<HBBBBBBI")
 OPEN_FILE_RO, READ_FILE, TERMINATE_SESSION, LIST_DIRECTORY, BURST_READ = 4, 5, 1, 3, 15
 
 
-@pytest.fixture
-def bench():
-    b = LinkBench()
-    b.connect()
-    yield b
-    b.close()
-
-
 def request(seq: int, opcode: int, data: bytes = b"", session: int = 0, offset: int = 0) -> list[int]:
     out = bytearray(251)
     HEADER.pack_into(out, 0, seq, session, opcode, len(data), 0, 0, 0, offset)

@@ -11,14 +11,6 @@ from tests.link.gcs_harness import TABLE1, LinkBench, global_item, home_item, lo
 NAN = float("nan")
 
 
-@pytest.fixture
-def bench():
-    b = LinkBench()
-    b.connect()
-    yield b
-    b.close()
-
-
 def table1_global(**kw) -> list[dict]:
     return [home_item()] + [global_item(*p, **kw) for p in TABLE1]
 

@@ -7,14 +7,6 @@ from firmware_py.link import param_protocol as pp
 from tests.link.gcs_harness import LinkBench, mavlink
 
 
-@pytest.fixture
-def bench():
-    b = LinkBench()
-    b.connect()
-    yield b
-    b.close()
-
-
 def _value(b: LinkBench, name: str | None = None):
     return b.expect("PARAM_VALUE", (lambda m: m.param_id == name) if name else None)
 

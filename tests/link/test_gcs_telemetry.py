@@ -14,14 +14,6 @@ from tests.link.gcs_harness import TABLE1, LinkBench, global_item, home_item, ma
 MSG = mavlink
 
 
-@pytest.fixture
-def bench():
-    b = LinkBench()
-    b.connect()
-    yield b
-    b.close()
-
-
 def counts(msgs) -> collections.Counter:
     return collections.Counter(m.get_type() for m in msgs)
 
