@@ -310,7 +310,14 @@ def _stats(times_ns: np.ndarray) -> tuple[float, float]:
 
 
 def traced_bytes(step, st, rows, warmup: int = 100) -> tuple[int, int]:
-    """Peak traced bytes over replaying ``rows`` through ``step`` (free lists prepared as in the test), GC runs."""
+    """Peak traced bytes above the baseline while ``rows[warmup:]`` are replayed through ``step`` into the state
+    ``st`` (after ``rows[:warmup]``, traced too), and the garbage collections that ran meanwhile.
+
+    Before the traced stretch: a full collection (it empties CPython's free lists), the float free list refilled
+    (so its bounded reserve is not counted), the tuple, list and dict free lists drained and held empty (so a
+    tuple, list or dict made in the step has to be allocated and shows in the peak). The replay's own cost is
+    measured by calling this with a no-op step; ``tests/unit/test_core_alloc.py`` explains the method.
+    """
     runs = []
 
     def on_gc(phase, info):
