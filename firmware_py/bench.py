@@ -467,8 +467,8 @@ def main(argv: list[str] | None = None) -> int:
         core = core_part(steps)
         res.update(core)                 # the core issue's keys at the top level, as `--core --json` prints them
         res["core"] = dict(core)         # and under "core", beside "loop", "lockstep", ... (issue 6)
-        res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in core_targets(core)]
         targets += core_targets(core)
+        res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
         text.append(_format_core(core))
     others = tuple(p for p in parts if p != "core")
     if others:
