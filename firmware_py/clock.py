@@ -140,11 +140,6 @@ class MonotonicClock:
             raise ValueError(f"spin_s must be >= 0, got {spin_s!r}")
         self.lead = SpinLead(spin_s, spin_max_s, period_s)
 
-    @property
-    def spin_s(self) -> float:
-        """The lead of the next sleep, s."""
-        return self.lead.lead_s
-
     @staticmethod
     def now() -> float:
         """Monotonic time, s."""

@@ -305,9 +305,7 @@ class MissionProtocol:
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
         h = self._home_on_wire()
-        seq = core.current_seq + h if n > 0 else 0
-        if seq > n - 1 + h:
-            seq = n - 1 + h if n > 0 else 0
+        seq = min(core.current_seq + h, n - 1 + h) if n > 0 else 0     # the last waypoint once complete
         self.link.mav.mission_current_send(seq, n + h, state, 1 if core.mode == MAV_MODE_AUTO else 0)
 
     def poll_events(self) -> None:
