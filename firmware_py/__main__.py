@@ -23,12 +23,14 @@ import sys
 import time
 
 import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
+from .modes import Mode
 
 __all__ = ["main", "build_parser", "MODE_NAMES", "DEFAULT_HOME", "DEFAULT_GCS_URL"]
 
 DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
 DEFAULT_HOME = (38.40, -9.30)      # off Cascais, Portugal: open Atlantic water near CEiiA's test area; at the surface
-MODE_NAMES = {"MANUAL": 19, "STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "POSHOLD": 16, "SURFACE": 9}
+MODE_NAMES = {name: getattr(Mode, name)          # --mode NAME -> ArduSub number, in the order --help lists them
+              for name in ("MANUAL", "STABILIZE", "ALT_HOLD", "AUTO", "GUIDED", "POSHOLD", "SURFACE")}
 IDLE_WAIT_S = 0.02                 # lockstep: longest block on the plant socket before the wall-paced tasks run
 PLANT_CHECK_HZ = 20.0              # failsafe supervision rate (wall)
 

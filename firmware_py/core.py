@@ -31,6 +31,7 @@ from firmware_py.control.lqr import LqrController
 from firmware_py.control.pid import PidController
 from firmware_py.gains import Gains
 from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance
+from firmware_py.modes import Mode
 from firmware_py.params import PID_PARAM_MAP, ParamTable
 from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, ThrusterSetpoint, VehicleState,
                                 WrenchSetpoint)
@@ -38,29 +39,6 @@ from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, ThrusterSetpo
 __all__ = ["AutopilotCore", "Mode", "Waypoint", "MAX_WAYPOINTS", "CONTROLLERS"]
 
 CONTROLLERS = ("pid", "lqr")     # CTL_TYPE 0, 1
-
-
-class Mode:
-    """Flight modes, ArduSub custom-mode numbers."""
-    STABILIZE = 0     # hold heading, pitch level; no surge, no depth loop
-    ALT_HOLD = 2      # hold depth and heading where entered; zero surge speed
-    AUTO = 3          # fly the mission; station keeping at its last waypoint
-    GUIDED = 4        # station keeping about a target (set_guided_target; the entry position until then)
-    SURFACE = 9       # rise to z = 0, heading held, zero surge speed
-    POSHOLD = 16      # station keeping about the position where entered; heading and depth held
-    MANUAL = 19       # idle here: zero thrust (no pilot input in this vehicle)
-    NAMES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 9: "SURFACE", 16: "POSHOLD", 19: "MANUAL"}
-
-    @classmethod
-    def name(cls, mode: int) -> str:
-        return cls.NAMES.get(mode, f"MODE_{mode}")
-
-    @classmethod
-    def from_name(cls, name: str) -> int:
-        for k, v in cls.NAMES.items():
-            if v == name.upper():
-                return k
-        raise ValueError(f"unknown mode {name!r} (known: {', '.join(cls.NAMES.values())})")
 
 
 @dataclass(frozen=True, slots=True)

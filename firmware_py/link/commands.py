@@ -25,22 +25,23 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_py.modes import Mode
+
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink
 
 __all__ = ["CommandHandler", "decode_mode", "MODE_NAMES", "MODE_STABILIZE", "MODE_ALT_HOLD", "MODE_AUTO",
            "MODE_GUIDED", "MODE_SURFACE", "MODE_POSHOLD", "MODE_MANUAL"]
 
-# ArduSub custom-mode numbers (the core's Mode constants use the same numbers)
-MODE_STABILIZE = 0
-MODE_ALT_HOLD = 2
-MODE_AUTO = 3
-MODE_GUIDED = 4
-MODE_SURFACE = 9
-MODE_POSHOLD = 16
-MODE_MANUAL = 19
-MODE_NAMES = {MODE_STABILIZE: "STABILIZE", MODE_ALT_HOLD: "ALT_HOLD", MODE_AUTO: "AUTO", MODE_GUIDED: "GUIDED",
-              MODE_SURFACE: "SURFACE", MODE_POSHOLD: "POSHOLD", MODE_MANUAL: "MANUAL"}
+# ArduSub custom-mode numbers (firmware_py.modes)
+MODE_STABILIZE = Mode.STABILIZE
+MODE_ALT_HOLD = Mode.ALT_HOLD
+MODE_AUTO = Mode.AUTO
+MODE_GUIDED = Mode.GUIDED
+MODE_SURFACE = Mode.SURFACE
+MODE_POSHOLD = Mode.POSHOLD
+MODE_MANUAL = Mode.MANUAL
+MODE_NAMES = Mode.NAMES
 
 # PX4 main modes and AUTO sub-modes (px4_custom_mode.h)
 PX4_MANUAL, PX4_ALTCTL, PX4_POSCTL, PX4_AUTO, PX4_STABILIZED = 1, 2, 3, 4, 7
