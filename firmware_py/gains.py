@@ -23,12 +23,13 @@ Extra keys (filter coefficients, design notes, margins) are allowed anywhere and
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from firmware_py.tomlfile import read_toml
 
 __all__ = ["Gains", "PidGains", "GainsError", "load_gains", "save_gains", "default_gains_path",
            "LON_STATES", "LON_INPUTS", "LAT_STATES", "LAT_INPUTS", "PID_LOOPS", "SOURCES", "FORMAT_VERSION"]
@@ -85,14 +86,7 @@ def default_gains_path() -> Path:
 def load_gains(path=None) -> Gains:
     """Read and validate a gains file; ``None`` reads the packaged one. Raises ``GainsError``."""
     path = default_gains_path() if path is None else Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise GainsError(f"{path}: cannot read: {e.strerror if isinstance(e, OSError) else e}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise GainsError(f"{path}: not valid TOML: {e}") from None
+    _, data = read_toml(path, GainsError)
     return _from_dict(data, str(path))
 
 

@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
+
+from firmware_py.tomlfile import read_toml
 
 __all__ = ["ParamDef", "ParamError", "ParamTable", "build_default_table", "CORE_PARAMS", "PID_PARAM_MAP",
            "NAME_MAX"]
@@ -173,14 +174,7 @@ class ParamTable:
         Returns the names that were set. Errors name the file, the line when it can be found, and the key.
         """
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as e:
-            raise ParamError(f"{path}: cannot read: {e.strerror if isinstance(e, OSError) else e}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ParamError(f"{path}: not valid TOML: {e}") from None
+        text, data = read_toml(path, ParamError)
         lines = text.splitlines()
         pending: list[tuple[str, float]] = []
         for top_key, top_val in data.items():
