@@ -37,19 +37,20 @@ from firmware_py import geo
 
 __all__ = ["MissionItem", "MissionLimits", "MissionItemError", "MissionStore", "MAX_WAYPOINTS",
            "MAV_CMD_NAV_WAYPOINT", "FRAME_GLOBAL", "FRAME_LOCAL_NED", "FRAME_GLOBAL_RELATIVE_ALT",
-           "FRAME_GLOBAL_INT", "FRAME_GLOBAL_RELATIVE_ALT_INT", "SUPPORTED_FRAMES"]
+           "FRAME_GLOBAL_INT", "FRAME_GLOBAL_RELATIVE_ALT_INT", "GLOBAL_FRAMES", "SUPPORTED_FRAMES"]
 
 MAX_WAYPOINTS = 256          # the core's preallocated mission capacity (items 1..N); item 0 (home) comes on top
 
-# MAVLink enum values used here (common.xml); spelled out so the store does not import pymavlink
+# MAVLink enum values used here (common.xml); spelled out so the store does not import pymavlink.
+# The ground station's mission model (gcs/missions/model.py) takes its frame numbers from here.
 MAV_CMD_NAV_WAYPOINT = 16
 FRAME_GLOBAL = 0
 FRAME_LOCAL_NED = 1
 FRAME_GLOBAL_RELATIVE_ALT = 3
 FRAME_GLOBAL_INT = 5
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-_GLOBAL_FRAMES = frozenset((FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT))
-SUPPORTED_FRAMES = _GLOBAL_FRAMES | {FRAME_LOCAL_NED}
+GLOBAL_FRAMES = frozenset((FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT))
+SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 
 # MAV_MISSION_RESULT
 MAV_MISSION_ACCEPTED = 0
@@ -175,7 +176,7 @@ class MissionStore:
         """Keyword fields (frame..mission_type minus targets) of MISSION_ITEM_INT (``is_int``) or MISSION_ITEM."""
         it = self._items[seq]
         if is_int:
-            scale = _INT_SCALE_GLOBAL if it.frame in _GLOBAL_FRAMES else _INT_SCALE_LOCAL
+            scale = _INT_SCALE_GLOBAL if it.frame in GLOBAL_FRAMES else _INT_SCALE_LOCAL
             x, y = int(round(it.x * scale)), int(round(it.y * scale))
         else:
             x, y = it.x, it.y
@@ -236,7 +237,7 @@ class MissionStore:
             raise MissionItemError(MAV_MISSION_INVALID_PARAM6_Y, f"item {label}: y is not finite")
         if not math.isfinite(z):
             raise MissionItemError(MAV_MISSION_INVALID_PARAM7, f"item {label}: z is not finite")
-        if frame in _GLOBAL_FRAMES:
+        if frame in GLOBAL_FRAMES:
             lat, lon = (x / _INT_SCALE_GLOBAL, y / _INT_SCALE_GLOBAL) if is_int else (x, y)
             if not -90.0 <= lat <= 90.0:
                 raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X, f"item {label}: latitude {lat:g} out of range")

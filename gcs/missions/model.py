@@ -15,19 +15,16 @@ import math
 from dataclasses import dataclass, field, replace
 
 from firmware_py.geo import global_from_ned, ned_from_global
+from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
+                                       FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES,
+                                       MAV_CMD_NAV_WAYPOINT, SUPPORTED_FRAMES)
 
 __all__ = ["MissionItem", "Mission", "Home", "MissionFileError", "FRAME_GLOBAL", "FRAME_LOCAL_NED",
            "FRAME_GLOBAL_RELATIVE_ALT", "GLOBAL_FRAMES", "CMD_NAV_WAYPOINT", "frame_name"]
 
-# MAV_FRAME numbers (common.xml); the _INT variants are what MISSION_ITEM_INT carries on the wire.
-FRAME_GLOBAL = 0
-FRAME_LOCAL_NED = 1
-FRAME_GLOBAL_RELATIVE_ALT = 3
-FRAME_GLOBAL_INT = 5
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-GLOBAL_FRAMES = frozenset((FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT))
-SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
-CMD_NAV_WAYPOINT = 16
+# MAV_FRAME numbers (common.xml), the same table the autopilot's mission store validates against; the _INT
+# variants are what MISSION_ITEM_INT carries on the wire.
+CMD_NAV_WAYPOINT = MAV_CMD_NAV_WAYPOINT
 
 _FRAME_NAMES = {FRAME_GLOBAL: "GLOBAL", FRAME_LOCAL_NED: "LOCAL_NED", FRAME_GLOBAL_RELATIVE_ALT: "GLOBAL_RELATIVE_ALT",
                 FRAME_GLOBAL_INT: "GLOBAL_INT", FRAME_GLOBAL_RELATIVE_ALT_INT: "GLOBAL_RELATIVE_ALT_INT"}
