@@ -8,8 +8,9 @@
     re-send state(t_k) after a retry interval, so packet loss never changes the trajectory.
   - real time: integrate against the wall clock at the physics step, apply the latest command, zero
     thrust once the command is older than a timeout.
-- Frames are built and checked here with ``struct`` and ``fastcrc`` (the CRC pymavlink itself uses) in
-  preallocated buffers, so the exchange loop allocates nothing; the slow messages (HEARTBEAT, STATUSTEXT)
+- Frames are checked and built by the autopilot's own framer (``firmware_py.hal.mavframe``: ``struct`` and
+  ``fastcrc``, the CRC pymavlink itself uses) in preallocated buffers, so the exchange loop allocates
+  nothing and both ends of the link read the wire the same way; the slow messages (HEARTBEAT, STATUSTEXT)
   go through pymavlink and share its sequence counter.
 - Bad input is counted by category (``HilCounters``), never reaches the model unclamped, is reported by
   STATUSTEXT at most once a second and in the one-line summary on exit.
@@ -38,7 +39,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 import sitl  # noqa: F401  (sets MAVLINK20/MAVLINK_DIALECT before pymavlink is imported)
-from fastcrc import crc16
+from firmware_py.hal.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["HilConfig", "HilCounters", "HilServer", "LinkError", "open_link", "UdpLink", "SerialLink",
@@ -54,26 +55,16 @@ _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED     # 128
 PEER_SILENCE_S = 1.0                            # udpin: another sender may take over a peer silent this long
 _STOP_POLL_S = 0.05                             # longest blocking wait, so a stop request is seen promptly
 
-# MAVLink 2 framing (https://mavlink.io/en/guide/serialization.html)
-_STX_V2, _STX_V1 = 0xFD, 0xFE
-_HDR_V2, _HDR_V1 = 10, 6
-_SIGNATURE_LEN = 13
-_CRC_EXTRA = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items()}
-_EXTRA_BYTE = tuple(bytes((b,)) for b in range(256))   # one-byte objects made once, for the CRC tail
-_mcrf4xx = crc16.mcrf4xx
+_RX_CAPACITY = 1 << 17                          # any UDP datagram (<= 64 KiB) fits whole
 
 _HIL_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS      # 93
-_HIL_LEN = mavlink.MAVLink_hil_actuator_controls_message.unpacker.size   # 81
 _HIL_HEAD = struct.Struct("<QQffff")            # time_usec, flags, controls[0..3] (wire order)
 _HIL_MODE_OFFSET = 80
 _HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 
 _ODO_ID = mavlink.MAVLINK_MSG_ID_ODOMETRY       # 331
-_ODO_LEN = mavlink.MAVLink_odometry_message.unpacker.size     # 233
-_ODO_EXTRA = mavlink.MAVLink_odometry_message.crc_extra
 _ODO_HEAD = struct.Struct("<Q13f")              # time_usec, x y z, q[4], vx vy vz, roll/pitch/yawspeed
 _ODO_TAIL = struct.Struct("<42fBBBBb")          # covariances, frame_id, child_frame_id, reset, estimator, quality
-_ODO_FRAME_LEN = _HDR_V2 + _ODO_LEN + 2
 
 STATE_LOG_DTYPE = np.dtype([("t_us", "<i8"), ("x", "<f8", (12,))])   # one record per control step
 _LOG_RECORD = struct.Struct("<q12d")
@@ -167,15 +158,6 @@ def read_state_log(path: str) -> np.ndarray:
     return np.fromfile(path, dtype=STATE_LOG_DTYPE)
 
 
-def _next_start(buf: bytearray, i: int, end: int) -> int:
-    """Index of the next MAVLink start byte (0xFD or 0xFE) in ``buf[i:end]``, or ``end``."""
-    j2 = buf.find(b"\xfd", i, end)
-    j1 = buf.find(b"\xfe", i, end)
-    if j1 < 0:
-        return j2 if j2 >= 0 else end
-    return j1 if j2 < 0 or j1 < j2 else j2
-
-
 # --------------------------------------------------------------------------------------------- links
 
 class UdpLink:
@@ -207,8 +189,8 @@ class UdpLink:
         self._timeout = 0.0
         self.send_errors = 0
 
-    def read_into(self, buf: bytearray, offset: int, timeout_s: float) -> int:
-        """Read one datagram into ``buf`` (at ``offset``), waiting up to ``timeout_s``; 0 if none came."""
+    def read_into(self, buf, timeout_s: float) -> int:
+        """Read one datagram into the writable buffer ``buf``, waiting up to ``timeout_s``; 0 if none came."""
         if timeout_s != self._timeout:
             self.sock.settimeout(timeout_s)
             self._timeout = timeout_s
@@ -254,12 +236,12 @@ class SerialLink:
         self._poll = select.poll()
         self._poll.register(self.fd, select.POLLIN)
 
-    def read_into(self, buf: bytearray, offset: int, timeout_s: float) -> int:
-        view = memoryview(buf)[offset:]
+    def read_into(self, buf, timeout_s: float) -> int:
+        """Read what the device has into the writable buffer ``buf``, waiting up to ``timeout_s``; 0 if nothing."""
         if not self._poll.poll(max(0, math.ceil(timeout_s * 1000.0))):
             return 0
         try:
-            return os.readv(self.fd, (view,))
+            return os.readv(self.fd, (buf,))
         except (BlockingIOError, InterruptedError):
             return 0
 
@@ -335,15 +317,8 @@ class HilServer:
         self._mav = mavlink.MAVLink(link, srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self._cmd = np.zeros(4)          # sanitized normalized commands, [-1, 1]
         self._thrust = np.zeros(4)       # N, what the model gets (zero while disarmed)
-        self._rx = bytearray(65536)
-        self._rx_view = memoryview(self._rx)
-        self._rx_fill = 0                # stream links: bytes of an incomplete frame kept at the front
-        self._pl = bytearray(_HIL_LEN)   # zero-extended HIL_ACTUATOR_CONTROLS payload (MAVLink 2 truncates zeros)
-        self._pl_zero = bytes(_HIL_LEN)
-        self._odo = bytearray(_ODO_FRAME_LEN)
-        self._odo_view = memoryview(self._odo)
-        self._odo_crc_region = self._odo_view[1:_HDR_V2 + _ODO_LEN]
-        self._odo_extra = _EXTRA_BYTE[_ODO_EXTRA]
+        self._framer = Framer(_RX_CAPACITY)   # keeps an incomplete frame of a stream link for the next read
+        self._odo = FrameWriter(_ODO_ID, cfg.sysid, cfg.compid)
         self._init_odometry_frame()
         self._log_buf = bytearray(_LOG_RECORD.size)
         self._log = open(cfg.log_states, "wb") if cfg.log_states else None
@@ -419,7 +394,7 @@ class HilServer:
         """Eq. (1) integrated only on the autopilot's word: state(t_k) out, reply(t_k) in, RK4 to t_k+1."""
         now = time.monotonic()
         wait = (self._offer_due if self._offer_due < self._next_timer else self._next_timer) - now
-        n = self.link.read_into(self._rx, self._rx_fill, max_wait_s if wait > max_wait_s else
+        n = self.link.read_into(self._framer.room(), max_wait_s if wait > max_wait_s else
                                 (wait if wait > 0.0 else 0.0))
         if n:
             k_before = self.k
@@ -482,7 +457,7 @@ class HilServer:
         next_step = self._next_step
         if now < next_step:
             wait = (next_step if next_step < self._next_timer else self._next_timer) - now
-            n = self.link.read_into(self._rx, self._rx_fill, max_wait_s if wait > max_wait_s else
+            n = self.link.read_into(self._framer.room(), max_wait_s if wait > max_wait_s else
                                     (wait if wait > 0.0 else 0.0))
             if n:
                 self._parse(n)
@@ -602,19 +577,11 @@ class HilServer:
             self._mav.statustext_send(severity, b"", self._text_id, len(data) // 50)
 
     def _init_odometry_frame(self) -> None:
-        """Header and the constant payload tail (NaN covariances, frames, estimator) written once."""
-        buf = self._odo
-        buf[0] = _STX_V2
-        buf[1] = _ODO_LEN                 # quality = 100 is the last byte: MAVLink 2 truncates nothing
-        buf[2] = buf[3] = 0
-        buf[5] = self.cfg.sysid
-        buf[6] = self.cfg.compid
-        buf[7] = _ODO_ID & 0xFF
-        buf[8] = (_ODO_ID >> 8) & 0xFF
-        buf[9] = _ODO_ID >> 16
+        """The constant payload tail (NaN covariances, frames, estimator, quality) written once."""
         nan = math.nan
-        _ODO_TAIL.pack_into(buf, _HDR_V2 + _ODO_HEAD.size, *([nan] * 42), mavlink.MAV_FRAME_LOCAL_NED,
-                            mavlink.MAV_FRAME_BODY_FRD, 0, mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
+        _ODO_TAIL.pack_into(self._odo.frame, PAYLOAD_OFFSET + _ODO_HEAD.size, *([nan] * 42),
+                            mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, 0,
+                            mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
     def _send_state(self) -> None:
         """ODOMETRY for state(t_k): LOCAL_NED pose, body FRD velocities and rates, time_usec = t_k."""
@@ -623,13 +590,9 @@ class HilServer:
         cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
         cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
         cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
-        buf = self._odo
-        mav = self._mav
-        seq = mav.seq
-        buf[4] = seq
-        mav.seq = (seq + 1) & 0xFF
+        odo = self._odo
         try:
-            _ODO_HEAD.pack_into(buf, _HDR_V2, self.t_us, x.item(6), x.item(7), x.item(8),
+            _ODO_HEAD.pack_into(odo.frame, PAYLOAD_OFFSET, self.t_us, x.item(6), x.item(7), x.item(8),
                                 cr * cp * cy + sr * sp * sy,        # q = (w, x, y, z), zyx Euler -> body->NED
                                 sr * cp * cy - cr * sp * sy,
                                 cr * sp * cy + sr * cp * sy,
@@ -637,10 +600,10 @@ class HilServer:
                                 x.item(0), x.item(1), x.item(2), x.item(3), x.item(4), x.item(5))
         except (OverflowError, struct.error):
             raise RuntimeError(f"plant state diverged at t={self.t_s:.3f} s: {x.tolist()}") from None
-        crc = _mcrf4xx(self._odo_extra, _mcrf4xx(self._odo_crc_region, 0xFFFF))
-        buf[_ODO_FRAME_LEN - 2] = crc & 0xFF
-        buf[_ODO_FRAME_LEN - 1] = crc >> 8
-        self.link.write(buf)
+        mav = self._mav
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF        # one sequence with pymavlink's HEARTBEAT and STATUSTEXT
+        self.link.write(odo.seal(seq))
         self.counters.offers += 1
 
     def _log_state(self) -> None:
@@ -652,52 +615,16 @@ class HilServer:
             self._log.write(self._log_buf)
 
     def _parse(self, n: int) -> None:
-        """Frame, check and dispatch the bytes just read (a datagram, or more of a serial stream)."""
-        buf = self._rx
-        view = self._rx_view
+        """Check and dispatch the frames in the bytes just read (a datagram, or more of a serial stream)."""
+        fr = self._framer
+        fr.commit(n)
         link = self.link
         c = self.counters
-        end = self._rx_fill + n
         addr = link.last_addr
-        i = 0
-        while i < end:
-            stx = buf[i]
-            if stx == _STX_V2:
-                if end - i < _HDR_V2:
-                    break
-                mlen = buf[i + 1]
-                incompat = buf[i + 2]
-                if incompat & ~1:                 # only the signing flag is defined: not a frame start
-                    c.garbage += 1
-                    i = _next_start(buf, i + 1, end)
-                    continue
-                hdr = _HDR_V2
-                total = mlen + _HDR_V2 + 2 + (_SIGNATURE_LEN if incompat & 1 else 0)
-                msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-            elif stx == _STX_V1:
-                if end - i < _HDR_V1:
-                    break
-                mlen = buf[i + 1]
-                hdr = _HDR_V1
-                total = mlen + _HDR_V1 + 2
-                msg_id = buf[i + 5]
-            else:                                 # a run of junk up to the next start byte
-                c.garbage += 1
-                i = _next_start(buf, i, end)
-                continue
-            if end - i < total:
+        while True:
+            msg_id = fr.next()
+            if msg_id < 0:
                 break
-            extra = _CRC_EXTRA.get(msg_id)
-            if extra is None:
-                c.unknown += 1
-                i += total
-                continue
-            crc_end = i + hdr + mlen
-            crc = _mcrf4xx(_EXTRA_BYTE[extra], _mcrf4xx(view[i + 1:crc_end], 0xFFFF))
-            if crc != buf[crc_end] | (buf[crc_end + 1] << 8):
-                c.crc += 1
-                i += total
-                continue
             if link.learns_peer:
                 if addr == link.peer:
                     self._peer_heard = time.monotonic()
@@ -705,10 +632,7 @@ class HilServer:
                     self._set_peer(addr)          # udpin: the first valid MAVLink names the peer, and a
                                                   # new sender takes over a peer silent for a while
             if msg_id == _HIL_ID:
-                pl = self._pl
-                pl[0:_HIL_LEN] = self._pl_zero
-                m = mlen if mlen < _HIL_LEN else _HIL_LEN
-                pl[0:m] = view[i + hdr:i + hdr + m]
+                pl = fr.payload                   # zero-padded: MAVLink 2 may have trimmed trailing zeros
                 t_us, _flags, c0, c1, c2, c3 = _HIL_HEAD.unpack_from(pl, 0)
                 if self.cfg.realtime:
                     ok = self._on_controls_realtime(t_us, c0, c1, c2, c3, pl[_HIL_MODE_OFFSET])
@@ -720,16 +644,8 @@ class HilServer:
                 c.heartbeats += 1
             else:
                 c.other += 1
-            i += total
-        if i < end:                               # an incomplete frame at the end
-            if link.stream:
-                rest = end - i
-                if rest > len(buf) // 2:          # cannot be a frame (max 280 bytes): drop it
-                    c.garbage += 1
-                    self._rx_fill = 0
-                else:
-                    buf[0:rest] = bytes(view[i:end])   # a copy: the regions may overlap
-                    self._rx_fill = rest
-                return
-            c.garbage += 1                        # a datagram cut short
-        self._rx_fill = 0
+        if not link.stream:
+            fr.discard_partial()                  # a datagram cut short is junk; a stream keeps it for more
+        c.crc = fr.crc
+        c.garbage = fr.garbage
+        c.unknown = fr.unknown

@@ -1,5 +1,8 @@
 """MAVLink 2 framing for the hot HIL messages, without pymavlink's per-message objects.
 
+One framer for both ends of the HIL link: the autopilot's ``hal.sim.SimLink`` and the plant's
+``sitl.hil.HilServer`` check and build their frames here.
+
 - ``Framer``         bytes in (datagrams or a serial stream), checked frames out: start byte, length, CRC with
                      the message's CRC_EXTRA (fastcrc, the CRC pymavlink itself uses), optional signature skipped
                      over; junk, bad CRCs and unknown ids counted and dropped. The payload of the current frame
@@ -9,6 +12,11 @@
 Wire format: https://mavlink.io/en/guide/serialization.html (v2: 0xFD, len, incompat, compat, seq, sysid, compid,
 msgid[3], payload, crc[2], signature[13] if incompat bit 0). Field order on the wire and CRC_EXTRA come from
 pymavlink's generated common dialect, so frames are exactly what pymavlink would build.
+
+Bad input is counted once per event, as the MAVLink reference parsers do: a run of bytes that starts no frame
+(or a v2 header with undefined incompat flags) is one ``garbage`` and is skipped up to the next start byte; a
+frame whose CRC does not match is one ``crc`` and is skipped whole; a frame of an unknown id is one ``unknown``
+and is skipped whole (its CRC cannot be checked without its CRC_EXTRA).
 """
 from __future__ import annotations
 
@@ -30,6 +38,16 @@ CRC_EXTRA = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items(
 _EXTRA_BYTE = tuple(bytes((b,)) for b in range(256))      # one-byte CRC tails, made once
 _mcrf4xx = crc16.mcrf4xx
 _ZEROS = bytes(MAX_PAYLOAD)
+_MIN_ROOM = 2048                 # free bytes a read straight into the buffer needs (more than any frame)
+
+
+def _next_start(buf: bytearray, i: int, end: int) -> int:
+    """Index of the next MAVLink start byte (0xFD or 0xFE) in ``buf[i:end]``, or ``end``."""
+    j2 = buf.find(b"\xfd", i, end)
+    j1 = buf.find(b"\xfe", i, end)
+    if j1 < 0:
+        return j2 if j2 >= 0 else end
+    return j1 if j2 < 0 or j1 < j2 else j2
 
 
 class Framer:
@@ -38,15 +56,16 @@ class Framer:
     Usage::
 
         fr = Framer()
-        fr.feed(datagram)
+        fr.feed(datagram)                      # or: n = sock.recv_into(fr.room()); fr.commit(n)
         while (msg_id := fr.next()) >= 0:
             t_us, x, y = struct.unpack_from("<Qff", fr.payload, 0)   # zero-padded to the full length
+        fr.discard_partial()                   # datagrams only: a frame never continues in the next one
 
     Counters: ``frames`` (good), ``crc`` (bad checksum), ``garbage`` (bytes runs that are not frames, or bad
     header flags), ``unknown`` (a message id this dialect does not know: its CRC cannot be checked).
     """
     __slots__ = ("buf", "_view", "fill", "_i", "payload", "msg_id", "sysid", "compid", "length",
-                 "frames", "crc", "garbage", "unknown", "_cap")
+                 "frames", "crc", "garbage", "unknown", "_cap", "_dirty", "_min_room")
 
     def __init__(self, capacity: int = 8192):
         self._cap = capacity
@@ -54,7 +73,9 @@ class Framer:
         self._view = memoryview(self.buf)
         self.fill = 0                  # bytes held in buf
         self._i = 0                    # parse position
+        self._min_room = min(_MIN_ROOM, capacity // 2)
         self.payload = bytearray(MAX_PAYLOAD)
+        self._dirty = 0                # payload bytes beyond this are zero
         self.msg_id = -1
         self.sysid = 0
         self.compid = 0
@@ -88,20 +109,33 @@ class Framer:
         self.buf[self.fill:self.fill + n] = data
         self.fill += n
 
+    def room(self) -> memoryview:
+        """The free end of the buffer, to read into directly (``recv_into``, ``readv``); then ``commit(n)``.
+
+        At least 2048 bytes (half the capacity of a smaller framer): when less is left, what is pending cannot
+        be a frame and is dropped as junk.
+        """
+        self._compact()
+        if self._cap - self.fill < self._min_room:
+            self.garbage += 1
+            self.fill = 0
+        return self._view[self.fill:]
+
+    def commit(self, n: int) -> None:
+        """``n`` bytes were read into ``room()``."""
+        self.fill += n
+
     def recv_from(self, sock, learn: bool = False):
         """One datagram from a non-blocking socket straight into the buffer (no bytes object per datagram).
 
         Returns the byte count (0: nothing waiting), or with ``learn`` the pair (count, sender address).
         """
-        self._compact()
-        if self._cap - self.fill < 2048:          # no room for a datagram of frames: what is pending is junk
-            self.garbage += 1
-            self.fill = 0
+        room = self.room()
         try:
             if learn:
-                n, addr = sock.recvfrom_into(self._view[self.fill:])
+                n, addr = sock.recvfrom_into(room)
             else:
-                n, addr = sock.recv_into(self._view[self.fill:]), None
+                n, addr = sock.recv_into(room), None
         except (BlockingIOError, InterruptedError, ConnectionRefusedError):
             return (0, None) if learn else 0
         self.fill += n
@@ -119,7 +153,10 @@ class Framer:
         if i:
             rest = self.fill - i
             if rest:
-                self.buf[0:rest] = self._view[i:self.fill]
+                if i >= rest:                          # disjoint: straight from the view
+                    self.buf[0:rest] = self._view[i:self.fill]
+                else:                                  # overlapping: through a copy (slice assignment is memcpy)
+                    self.buf[0:rest] = self.buf[i:self.fill]
             self.fill = rest
             self._i = 0
 
@@ -135,9 +172,9 @@ class Framer:
                     break
                 mlen = buf[i + 1]
                 incompat = buf[i + 2]
-                if incompat & ~1:                     # only the signing flag is defined
+                if incompat & ~1:                     # only the signing flag is defined: no frame starts here
                     self.garbage += 1
-                    i += 1
+                    i = _next_start(buf, i + 1, end)
                     continue
                 hdr = HDR_V2
                 total = HDR_V2 + mlen + 2 + (SIGNATURE_LEN if incompat & 1 else 0)
@@ -153,16 +190,9 @@ class Framer:
                 msg_id = buf[i + 5]
                 sysid = buf[i + 3]
                 compid = buf[i + 4]
-            else:                                     # junk up to the next start byte
-                j2 = buf.find(b"\xfd", i, end)
-                j1 = buf.find(b"\xfe", i, end)
-                j = end
-                if 0 <= j2 < j:
-                    j = j2
-                if 0 <= j1 < j:
-                    j = j1
+            else:                                     # a run of junk up to the next start byte
                 self.garbage += 1
-                i = j
+                i = _next_start(buf, i, end)
                 continue
             if end - i < total:
                 break
@@ -175,11 +205,13 @@ class Framer:
             crc = _mcrf4xx(_EXTRA_BYTE[extra], _mcrf4xx(self._view[i + 1:crc_end], 0xFFFF))
             if crc != buf[crc_end] | (buf[crc_end + 1] << 8):
                 self.crc += 1
-                i += 1                                # resynchronise on the next start byte
+                i += total                            # the whole frame, as pymavlink and the C library do
                 continue
             pl = self.payload
             pl[0:mlen] = self._view[i + hdr:crc_end]
-            pl[mlen:MAX_PAYLOAD] = _ZEROS[mlen:]
+            if mlen < self._dirty:                    # zero what a longer earlier payload left behind
+                pl[mlen:self._dirty] = _ZEROS[:self._dirty - mlen]
+            self._dirty = mlen
             self.msg_id = msg_id
             self.sysid = sysid
             self.compid = compid
@@ -202,13 +234,14 @@ class FrameWriter:
 
     The payload is sent at its full length (MAVLink 2 allows, but does not require, trimming trailing zeros).
     """
-    __slots__ = ("frame", "length", "_view", "_extra")
+    __slots__ = ("frame", "length", "_view", "_crc_region", "_extra")
 
     def __init__(self, msg_id: int, sysid: int, compid: int):
         cls = mavlink.mavlink_map[msg_id]
         self.length = cls.unpacker.size
         self.frame = bytearray(HDR_V2 + self.length + 2)
         self._view = memoryview(self.frame)
+        self._crc_region = self._view[1:HDR_V2 + self.length]
         self._extra = _EXTRA_BYTE[cls.crc_extra]
         f = self.frame
         f[0] = STX_V2
@@ -224,7 +257,7 @@ class FrameWriter:
         f = self.frame
         f[4] = seq & 0xFF
         end = HDR_V2 + self.length
-        crc = _mcrf4xx(self._extra, _mcrf4xx(self._view[1:end], 0xFFFF))
+        crc = _mcrf4xx(self._extra, _mcrf4xx(self._crc_region, 0xFFFF))
         f[end] = crc & 0xFF
         f[end + 1] = crc >> 8
         return f

@@ -67,13 +67,64 @@ def test_framer_counts_and_skips_junk_bad_crc_and_keeps_going():
     good = odometry_frame(mav, sink)
     bad = bytearray(good)
     bad[20] ^= 0xFF                               # payload corrupted: CRC fails
+    flags = bytearray(good)
+    flags[2] = 0x80                               # an undefined incompat flag: no frame starts here
     fr = Framer()
-    fr.feed(b"hello world" + bytes(bad) + good + b"\x00\x01")
+    fr.feed(b"hello world" + bytes(bad) + bytes(flags) + good + b"\x00\x01")
     assert fr.next() == mavlink.MAVLINK_MSG_ID_ODOMETRY
-    assert fr.crc == 1 and fr.garbage >= 1
+    # one count per event: the junk run, the bad CRC (the frame skipped whole), the bad header (skipped to
+    # the next start byte, which is the good frame's)
+    assert (fr.garbage, fr.crc, fr.unknown) == (2, 1, 0)
     assert fr.next() == -1
-    fr.discard_partial()                          # the datagram ended: trailing junk is dropped
-    assert fr.fill == 0
+    assert fr.garbage == 3                        # the trailing junk run
+    fr.discard_partial()                          # the datagram ended: nothing more is counted
+    assert fr.fill == 0 and fr.bad == 4
+    assert fr.frames == 1
+
+
+def test_a_frame_cut_short_at_the_end_of_a_datagram_is_one_garbage():
+    mav, sink = pym()
+    good = odometry_frame(mav, sink)
+    fr = Framer()
+    fr.feed(good[:30])
+    assert fr.next() == -1
+    fr.discard_partial()
+    assert fr.garbage == 1
+    fr.feed(good)                                 # the next datagram starts clean
+    assert fr.next() == mavlink.MAVLINK_MSG_ID_ODOMETRY
+    assert fr.garbage == 1
+
+
+def test_a_shorter_payload_after_a_longer_one_is_zero_padded():
+    mav, sink = pym()
+    fr = Framer()
+    fr.feed(odometry_frame(mav, sink, x=1.0))     # quality 100 is the last byte: the full length
+    assert fr.next() == mavlink.MAVLINK_MSG_ID_ODOMETRY
+    full = fr.length
+    fr.feed(odometry_frame(mav, sink, estimator_type=0, quality=0))
+    assert fr.next() == mavlink.MAVLINK_MSG_ID_ODOMETRY
+    assert fr.length == full - 3
+    assert bytes(fr.payload[full - 3:]) == bytes(len(fr.payload) - full + 3)
+    hb = mavlink.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3)
+    mav.send(hb)
+    fr.feed(sink.frames[-1])                      # a 9-byte payload after a 230-byte one
+    assert fr.next() == mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    assert bytes(fr.payload[fr.length:]) == bytes(len(fr.payload) - fr.length)
+
+
+def test_room_and_commit_read_straight_into_the_buffer():
+    mav, sink = pym()
+    frames = [odometry_frame(mav, sink, t_us=i) for i in range(3)]
+    fr = Framer()
+    room = fr.room()
+    data = b"".join(frames)
+    room[:len(data)] = data
+    fr.commit(len(data))
+    got = []
+    while fr.next() >= 0:
+        got.append(struct.unpack_from("<Q", fr.payload, 0)[0])
+    assert got == [0, 1, 2]
+    assert len(fr.room()) == len(fr.buf)          # everything consumed: the whole buffer is free again
 
 
 def test_framer_streams_frames_split_anywhere():
@@ -87,6 +138,23 @@ def test_framer_streams_frames_split_anywhere():
             got.append(struct.unpack_from("<Q", fr.payload, 0)[0])
     assert got == [0, 1, 2, 3, 4]
     assert fr.bad == 0
+
+
+def test_a_long_pending_tail_moves_to_the_front_intact():
+    # one junk byte consumed, then most of a frame pending: the tail overlaps the place it moves to
+    mav, sink = pym()
+    frames = [odometry_frame(mav, sink, t_us=1000 + i, x=float(i)) for i in range(3)]
+    stream = b"\x00" + b"".join(frames)
+    fr = Framer(capacity=600)
+    got = []
+    pos = 0
+    for cut in (200, 400, len(stream)):
+        fr.feed(stream[pos:cut])
+        pos = cut
+        while fr.next() >= 0:
+            got.append(struct.unpack_from("<Qf", fr.payload, 0))
+    assert got == [(1000, 0.0), (1001, 1.0), (1002, 2.0)]
+    assert (fr.garbage, fr.crc) == (1, 0)
 
 
 def test_framer_unknown_id_and_signed_frames():
