@@ -1,7 +1,8 @@
 """``python -m firmware_py`` / ``auv-firmware``: the autopilot process.
 
-- Loads the parameter table (built-in defaults <- gains file for the PID gains <- ``--params FILE`` <- ``--param
-  NAME=VALUE`` <- the option shortcuts ``--rate``/``--controller``) and the gains file, builds the core.
+- Loads the parameter table (built-in defaults <- gains file for the PID gains <- ``--params FILE`` <- the
+  parameter store ``--param-store FILE`` <- ``--param NAME=VALUE`` <- the option shortcuts ``--rate``/
+  ``--controller``) and the gains file, builds the core. Values set at run time go to the store, if any.
 - Connects the plant (``--sim``, HIL over MAVLink) and the ground station (``--gcs``).
 - Runs the task table: the control step on every tick, the ground-station link, plant heartbeat, failsafe
   supervision and the 1 Hz timing report at their own rates (``scheduler.py``; ``docs/firmware.md``).
@@ -55,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", metavar="FILE", help="parameter file (TOML: [GROUP] KEY = value)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set one parameter (repeatable; applied after --params)")
+    p.add_argument("--param-store", metavar="FILE",
+                   help="keep the parameters set at run time in FILE across restarts (read at start, written "
+                        "within a second of a change; default: nothing is kept)")
     p.add_argument("--gains", metavar="FILE", help="gains file (default: the packaged data/gains.toml)")
     p.add_argument("--home", default=None, metavar="LAT,LON",
                    help=f"home position at the surface, degrees (default {DEFAULT_HOME[0]},{DEFAULT_HOME[1]})")
@@ -150,6 +154,7 @@ class Firmware:
         from .gains import GainsError, load_gains
         from .hal.sim import SimLink
         from .link.gcs import GcsLink, declare_link_params
+        from .param_store import ParamStore, check_store_path
         from .params import ParamError, build_default_table
         from .perf import Perf
         from .process_params import declare_process_params
@@ -177,6 +182,16 @@ class Firmware:
                     raise UsageError(f"--rate: {e}") from None
             if args.controller is not None:
                 params.set("CTL_TYPE", 0.0 if args.controller == "pid" else 1.0)
+            # the store sits between the parameter file and the command line: --param and the shortcuts win
+            keep = {name for name, _ in assignments}
+            if args.rate is not None:
+                keep.add("LOOP_RATE")
+            if args.controller is not None:
+                keep.add("CTL_TYPE")
+            if args.param_store is not None:
+                check_store_path(args.param_store)
+            self.param_store = ParamStore(params, args.param_store, keep=keep)
+            self.param_store.load()
         except ParamError as e:
             raise UsageError(str(e)) from None
 
@@ -195,7 +210,8 @@ class Firmware:
         except ValueError as e:        # LinkOpenError: the device or port could not be opened
             raise UsageError(str(e)) from None
         try:
-            self.gcs = GcsLink(args.gcs, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid)
+            self.gcs = GcsLink(args.gcs, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid,
+                               param_store=self.param_store)
         except (OSError, ValueError) as e:     # LinkError names the link already
             self.plant.close()
             text = str(e)
@@ -226,7 +242,8 @@ class Firmware:
             Task("plant_hb", 1.0, 500.0, self.plant.heartbeat, wall=True),
             Task("failsafe", PLANT_CHECK_HZ, 300.0, self._supervise, wall=True),
             Task("perf", 1.0, 1000.0, self._report, wall=True),
-        )
+        ) + ((Task("param_store", 1.0, 20000.0, self._store_params, wall=True),)
+             if self.param_store.path is not None else ())
         self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6,
                                     spin_max_s=self.params.get("LOOP_SPIN_MAX_US") * 1e-6, period_s=1.0 / rate)
         # task budgets are checked against the task's own CPU time: in lockstep the reply's sendto wakes the plant,
@@ -259,6 +276,12 @@ class Firmware:
             self.perf.spin_lead_us = self.clock.lead.lead_s * 1e6
         if self.perf.report(self.wall()) > 0:                     # overruns in the window just closed
             self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING, that window's worst
+
+    def _store_params(self, dt_s: float) -> None:
+        """1 Hz: write the parameter store if a PARAM_SET changed it (one write for a burst of sets)."""
+        store = self.param_store
+        if store.dirty and not store.flush() and store.write_errors == 1:   # the first failure is worth a word
+            self._notify(3, store.last_error)                               # MAV_SEVERITY_ERROR
 
     def _first_state(self) -> None:
         """The first plant state: vehicle-paced tasks start from its time (the plant may not start at 0), and
@@ -339,6 +362,8 @@ class Firmware:
             self.plant.send_zero()
         except OSError:
             pass
+        if not self.param_store.flush():
+            print(f"auv-firmware: error: {self.param_store.last_error}", file=sys.stderr)
         try:
             self.gcs.statustext(5, f"firmware stopping ({self.stop_reason})")   # MAV_SEVERITY_NOTICE
         except OSError:

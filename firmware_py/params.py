@@ -173,6 +173,16 @@ class ParamTable:
 
         Returns the names that were set. Errors name the file, the line when it can be found, and the key.
         """
+        pending = self.read_toml(path)
+        for name, val in pending:
+            self.set(name, val)
+        return [name for name, _ in pending]
+
+    def read_toml(self, path) -> list[tuple[str, float]]:
+        """The ``(name, value)`` pairs of a parameter file, every one validated, none set.
+
+        Raises ``ParamError`` naming the file, the line when it can be found, and the key.
+        """
         path = Path(path)
         text, data = read_toml(path, ParamError)
         lines = text.splitlines()
@@ -183,13 +193,13 @@ class ParamTable:
                     where = _find_line(lines, key, group=top_key)
                     if isinstance(val, dict):
                         raise ParamError(f"{path}{where}: [{top_key}.{key}] nested tables are not parameters")
-                    pending.append((self._checked(path, where, f"{top_key}_{key}", val), val))
+                    name = self._checked(path, where, f"{top_key}_{key}", val)
+                    pending.append((name, self.defs(name).check(val)))
             else:
                 where = _find_line(lines, top_key, group=None)
-                pending.append((self._checked(path, where, top_key, top_val), top_val))
-        for name, val in pending:
-            self.set(name, val)
-        return [name for name, _ in pending]
+                name = self._checked(path, where, top_key, top_val)
+                pending.append((name, self.defs(name).check(top_val)))
+        return pending
 
     def _checked(self, path: Path, where: str, name: str, val) -> str:
         if name not in self._index:
@@ -200,21 +210,33 @@ class ParamTable:
             raise ParamError(f"{path}{where}: {e}") from None
         return name
 
-    def dump_toml(self, path) -> None:
-        """Write every value as ``[GROUP] KEY = v`` with units, range and doc as comments."""
+    def dump_toml(self, path, values: dict[str, float] | None = None,
+                  header: str = "auv-autopilot parameters") -> None:
+        """Write every value (or only ``values``, by name) as ``[GROUP] KEY = v``, with units, range and doc
+        as comments, in declaration order."""
+        Path(path).write_text(self.toml_text(values, header), encoding="utf-8")
+
+    def toml_text(self, values: dict[str, float] | None = None, header: str = "auv-autopilot parameters") -> str:
+        """The text ``dump_toml`` writes."""
         groups: dict[str, list[ParamDef]] = {}
         for d in self._defs:
+            if values is not None and d.name not in values:
+                continue
             group = d.name.split("_", 1)[0] if "_" in d.name else ""
             groups.setdefault(group, []).append(d)
-        out = ["# auv-autopilot parameters: [GROUP] KEY = value is the parameter GROUP_KEY", ""]
+
+        def value(name: str) -> float:
+            return self.get(name) if values is None else values[name]
+
+        out = [f"# {header}: [GROUP] KEY = value is the parameter GROUP_KEY", ""]
         for d in groups.pop("", []):
-            out += _dump_line(d, d.name, self.get(d.name))
+            out += _dump_line(d, d.name, value(d.name))
         for group, defs in groups.items():
             out.append(f"[{group}]")
             for d in defs:
-                out += _dump_line(d, d.name.split("_", 1)[1], self.get(d.name))
+                out += _dump_line(d, d.name.split("_", 1)[1], value(d.name))
             out.append("")
-        Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+        return "\n".join(out) + "\n"
 
 
 def _fmt(v: float, integer: bool) -> str:

@@ -3,7 +3,7 @@
     auv-gcs [--connect URL] [--tlog FILE] COMMAND ...
       upload FILE [--local]      download [FILE]      clear
       arm | disarm | mode NAME | start
-      param list | get NAME | set NAME VALUE | save FILE | load FILE
+      param list | get NAME | set NAME VALUE | save FILE | load FILE | store | reset
       run FILE [--local] [--station-keep S] [--timeout S] [--disarm]
       log --out FILE.tlog [--csv FILE] [--duration S]
       plot FILE.tlog [FILE.tlog ...] --out fig.png [--labels A,B]
@@ -51,8 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("mode", help=f"set the flight mode ({', '.join(MODES)})")
     s.add_argument("name")
     sub.add_parser("start", help="MISSION_START")
-    s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE")
-    s.add_argument("action", choices=["list", "get", "set", "save", "load"])
+    s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE | "
+                       "store (into the vehicle's persistent storage) | reset (all to the vehicle's defaults)")
+    s.add_argument("action", choices=["list", "get", "set", "save", "load", "store", "reset"])
     s.add_argument("args", nargs="*")
     s = sub.add_parser("run", help="upload, arm, AUTO, start; follow to completion and station keeping")
     s.add_argument("file")
@@ -94,7 +95,8 @@ def _validate(a) -> None:
         except LinkError as e:
             raise UsageError(str(e)) from None
     if a.cmd == "param":
-        need = {"list": (0, 1), "get": (1, 1), "set": (2, 2), "save": (1, 1), "load": (1, 1)}[a.action]
+        need = {"list": (0, 1), "get": (1, 1), "set": (2, 2), "save": (1, 1), "load": (1, 1), "store": (0, 0),
+                "reset": (0, 0)}[a.action]
         if not need[0] <= len(a.args) <= need[1]:
             raise UsageError(f"param {a.action}: expected {need[0]} argument(s), got {len(a.args)}")
         if a.action == "set":
@@ -316,6 +318,10 @@ def _param(a, c: VehicleClient) -> int:
             print(f"{PROG}: {f}", file=sys.stderr)
         print(f"loaded {len(a.param_values) - len(failed)}/{len(a.param_values)} parameters from {a.args[0]}")
         return 1 if failed else 0
+    if a.action in ("store", "reset"):
+        said = c.param_storage(1 if a.action == "store" else 2)      # MAV_CMD_PREFLIGHT_STORAGE
+        print(said or f"param {a.action}: done")
+        return 0
     raise AssertionError(a.action)
 
 

@@ -132,6 +132,8 @@ class VehicleClient:
         self._next_hb = 0.0
         self.last: dict[str, object] = {}           # latest message of each type from the vehicle
         self.statustexts: collections.deque = collections.deque(maxlen=50)
+        self.statustext_count = 0                    # STATUSTEXTs received so far (``statustext_since``)
+        self._chunks: dict[int, list[str]] = {}      # chunked STATUSTEXTs being joined, by id
         self.vehicle_time_ms = 0                     # latest vehicle-time stamp seen (time_boot_ms)
         self.last_rx_wall = 0.0
         self.bad_frames = 0
@@ -220,11 +222,32 @@ class VehicleClient:
             self.custom_mode = msg.custom_mode
             self.system_status = msg.system_status
         elif t == "STATUSTEXT":
-            self.statustexts.append((self.vehicle_time_ms, msg.severity, msg.text))
-            if self.on_statustext is not None:
-                self.on_statustext(msg.severity, msg.text)
+            text = self._whole_text(msg)
+            if text is not None:
+                self.statustexts.append((self.vehicle_time_ms, msg.severity, text))
+                self.statustext_count += 1
+                if self.on_statustext is not None:
+                    self.on_statustext(msg.severity, text)
         for hook in self.hooks:
             hook(msg)
+
+    def _whole_text(self, msg) -> str | None:
+        """A STATUSTEXT's text, MAVLink 2 chunks (same ``id`` != 0, ``chunk_seq`` 0, 1, ...) joined: None until
+        the last chunk (shorter than 50 characters; an empty one ends a text of a multiple of 50)."""
+        text = msg.text
+        tid = getattr(msg, "id", 0)
+        if not tid:
+            return text
+        parts = self._chunks.setdefault(tid, [])
+        if msg.chunk_seq != len(parts):              # a lost chunk: start again from this one
+            parts.clear()
+            if msg.chunk_seq != 0:
+                self._chunks.pop(tid, None)
+                return text
+        parts.append(text)
+        if len(text) < 50:
+            return "".join(self._chunks.pop(tid))
+        return None
 
     @property
     def vehicle_time_s(self) -> float:
@@ -256,6 +279,17 @@ class VehicleClient:
                 return text
         return ""
 
+    def statustext_since(self, count: int, wait_s: float = 0.0) -> str:
+        """The latest STATUSTEXT after the first ``count`` (``statustext_count`` taken before a request), waiting
+        up to ``wait_s`` for one: the vehicle says why after its answer (its texts go out at its next update)."""
+        end = time.monotonic() + wait_s
+        while self.statustext_count <= count:
+            left = end - time.monotonic()
+            if left <= 0:
+                return ""
+            self.pump(left)
+        return self.statustexts[-1][2]
+
     # -- vehicle -----------------------------------------------------------------------------------------------
     def wait_heartbeat(self, timeout_s: float = 10.0):
         """Lock onto the first vehicle heartbeat (any MAV_TYPE but GCS)."""
@@ -276,8 +310,8 @@ class VehicleClient:
         """COMMAND_LONG until its COMMAND_ACK; returns MAV_RESULT (raises LinkError unless ACCEPTED if ``check``)."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         name = _enum_name("MAV_CMD", cmd)
+        texts = self.statustext_count
         for confirmation in range(retries):
-            since = self.vehicle_time_ms
             self.conn.mav.command_long_send(self.target_system, self.target_component, cmd, confirmation, *p)
             try:
                 while True:
@@ -288,7 +322,7 @@ class VehicleClient:
             except LinkError:
                 continue
             if check and ack.result != mavlink.MAV_RESULT_ACCEPTED:
-                why = self.last_statustext(since)
+                why = self.statustext_since(texts, 0.5)
                 raise LinkError(f"{name} refused: {_enum_name('MAV_RESULT', ack.result)}" + (f" ({why})" if why else ""))
             return ack.result
         raise LinkError(f"no COMMAND_ACK for {name} after {retries} tries")
@@ -481,7 +515,7 @@ class VehicleClient:
             raise LinkError(f"parameter {name}: {value} is not a finite number")
         if ptype is None:
             _old, ptype = self.param_get(name, timeout_s)
-        since = self.vehicle_time_ms
+        texts = self.statustext_count
         for _ in range(3):
             self.conn.mav.param_set_send(self.target_system, self.target_component, name.encode(), float(value), ptype)
             try:
@@ -489,8 +523,16 @@ class VehicleClient:
             except LinkError:
                 continue
             if not math.isclose(pv.param_value, value, rel_tol=1e-6, abs_tol=1e-6):
-                why = self.last_statustext(since)
+                why = self.statustext_since(texts, 0.5)
                 raise LinkError(f"parameter {name}: vehicle refused {value:g}, kept {pv.param_value:g}"
                                 + (f" ({why})" if why else ""))
             return float(pv.param_value)
         raise LinkError(f"parameter {name}: no PARAM_VALUE after PARAM_SET")
+
+    def param_storage(self, action: int, timeout_s: float = 3.0) -> str:
+        """MAV_CMD_PREFLIGHT_STORAGE, param1 = ``action``: 1 writes the vehicle's parameter store, 2 resets every
+        parameter to the vehicle's defaults (param2 -1: no mission action). Returns what the vehicle said about
+        it (its STATUSTEXT), LinkError when it refused."""
+        texts = self.statustext_count
+        self.command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, float(action), -1.0, timeout_s=timeout_s)
+        return self.statustext_since(texts, 1.0)

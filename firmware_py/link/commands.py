@@ -3,7 +3,7 @@
 - every COMMAND_LONG / COMMAND_INT addressed to this vehicle is answered by one COMMAND_ACK; an unknown command
   at once with MAV_RESULT_UNSUPPORTED; a NaN parameter means "unset" (MAVSDK sends NaN for unused params)
 - supported: COMPONENT_ARM_DISARM, DO_SET_MODE, MISSION_START, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
-  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES
+  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES, PREFLIGHT_STORAGE
 - flight modes in ArduSub numbering (the HEARTBEAT custom_mode), and the PX4 main/sub-mode encoding that MAVSDK
   sends to an autopilot it does not take for ArduPilot (``decode_mode``)
 
@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.modes import Mode
+from firmware_py.params import ParamError
 
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink
@@ -51,6 +52,9 @@ _PX4_MAIN = {PX4_MANUAL: MODE_MANUAL, PX4_ALTCTL: MODE_ALT_HOLD, PX4_POSCTL: MOD
 _PX4_AUTO_SUB = {PX4_AUTO_MISSION: MODE_AUTO, PX4_AUTO_LOITER: MODE_POSHOLD}
 
 ARM_FORCE_MAGIC = 21196     # COMPONENT_ARM_DISARM param2: arm/disarm whatever the checks say
+
+# PREFLIGHT_STORAGE_PARAMETER_ACTION (common.xml; 2 is PARAM_RESET_CONFIG_DEFAULT, once PARAM_RESET_FACTORY_DEFAULT)
+PARAM_READ_PERSISTENT, PARAM_WRITE_PERSISTENT, PARAM_RESET_DEFAULT, PARAM_RESET_SENSOR, PARAM_RESET_ALL = 0, 1, 2, 3, 4
 
 
 def _set(x: float) -> bool:
@@ -103,6 +107,7 @@ class CommandHandler:
             mavlink.MAV_CMD_REQUEST_MESSAGE: self._request_message,
             mavlink.MAV_CMD_GET_HOME_POSITION: self._get_home_position,
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
+            mavlink.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
         }
         self.acks = 0
 
@@ -248,3 +253,50 @@ class CommandHandler:
             return mavlink.MAV_RESULT_ACCEPTED, None            # param1 0: "do not send"
         link = self.link
         return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.send_autopilot_version, 0)
+
+    def _preflight_storage(self, p, m):
+        """MAV_CMD_PREFLIGHT_STORAGE, param1 (PREFLIGHT_STORAGE_PARAMETER_ACTION): 0 read the store, 1 write it,
+        2 and 4 reset every parameter to its start-up value, 3 (sensor calibration) nothing to reset; unset or -1
+        no parameter action. param2 (missions) is ignored: missions are not kept across restarts. Pre-flight only,
+        as the command's definition says: refused while armed."""
+        link = self.link
+        if not _set(p[0]) or p[0] == -1:
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        action = _int(p[0], 0, 4)
+        if action is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        if link.core.armed:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Parameter storage refused: disarm first")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
+        store = link.param_store
+        if action == PARAM_RESET_SENSOR:
+            link.statustext(mavlink.MAV_SEVERITY_INFO, "No sensor calibration parameters to reset")
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        if action in (PARAM_READ_PERSISTENT, PARAM_WRITE_PERSISTENT) and store.path is None:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "No parameter store (start with --param-store FILE)")
+            return mavlink.MAV_RESULT_DENIED, None
+        try:
+            if action == PARAM_WRITE_PERSISTENT:
+                store.save()
+                link.statustext(mavlink.MAV_SEVERITY_INFO, f"Parameters stored ({len(store.stored)} changed)")
+                return mavlink.MAV_RESULT_ACCEPTED, None
+            if action == PARAM_READ_PERSISTENT:
+                changed = store.reload()
+                text = f"Parameters read from store ({len(changed)} changed)"
+            else:
+                changed = store.reset()
+                text = f"Parameters reset to defaults ({len(changed)} changed)"
+        except (ParamError, OSError) as e:
+            link.statustext(mavlink.MAV_SEVERITY_ERROR, f"Parameter storage failed: {_reason(e)}")
+            return mavlink.MAV_RESULT_FAILED, None
+        if store.last_error:
+            link.statustext(mavlink.MAV_SEVERITY_ERROR, store.last_error)
+        link.statustext(mavlink.MAV_SEVERITY_INFO, text)
+        # values changed on the vehicle's side: announce them all, as a PARAM_REQUEST_LIST would
+        return mavlink.MAV_RESULT_ACCEPTED, (link.param_protocol.send_all if changed else None)
+
+
+def _reason(e: Exception) -> str:
+    if isinstance(e, OSError):
+        return f"{e.filename or ''}: {e.strerror or e}".lstrip(": ")
+    return str(e)

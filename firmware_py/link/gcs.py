@@ -39,6 +39,7 @@ from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
 from firmware_py.mission.store import MissionStore
+from firmware_py.param_store import ParamStore
 from firmware_py.params import ParamDef, ParamTable
 from firmware_py.topics import FAILSAFE_GCS
 
@@ -125,10 +126,13 @@ class GcsLink:
         Home, at the surface: the origin of local NED.
     sysid : int
         This vehicle's MAVLink system id (component MAV_COMP_ID_AUTOPILOT1).
+    param_store : ParamStore or None
+        Persistent storage for MAV_CMD_PREFLIGHT_STORAGE; None: one without a file (reset works, read and
+        write are refused).
     """
 
     def __init__(self, url: str, core, params: ParamTable, health, perf, home_lat_deg: float, home_lon_deg: float,
-                 sysid: int = 1):
+                 sysid: int = 1, param_store: ParamStore | None = None):
         if not 1 <= int(sysid) <= 255:
             raise LinkError(f"--gcs: system id {sysid} outside 1..255")
         self.url = url
@@ -141,6 +145,8 @@ class GcsLink:
         self.home_lat_deg = float(home_lat_deg)
         self.home_lon_deg = float(home_lon_deg)
         declare_link_params(params)
+        # MAV_CMD_PREFLIGHT_STORAGE works on this; without a file a reset still restores the start-up values
+        self.param_store = param_store if param_store is not None else ParamStore(params)
         self.stats = LinkStats()
         self.vehicle_time_us = 0
         self.wall_s = 0.0
@@ -462,8 +468,10 @@ class GcsLink:
                 self.guarded_send(self.mav.statustext_send, severity, raw, 0, 0)
                 continue
             self._text_id = self._text_id % 65535 + 1     # id != 0 marks a chunked text (MAVLink 2)
-            chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
-            for k, chunk in enumerate(chunks[:255]):
+            chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
+            if len(chunks[-1]) == 50 and len(chunks) < 255:
+                chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
+            for k, chunk in enumerate(chunks):
                 self.guarded_send(self.mav.statustext_send, severity, chunk, self._text_id, k)
 
     # --- mission hand-over to the core --------------------------------------------------------------------

@@ -62,6 +62,11 @@ class ParamProtocol:
     def handle_request_list(self, m, wall_s: float) -> None:
         if not self.link.commands.for_us(m.target_system, m.target_component):
             return
+        self.send_all()
+
+    def send_all(self) -> None:
+        """Start (or restart) sending every parameter, a slice per ``update``; also after the vehicle itself
+        changed values (MAV_CMD_PREFLIGHT_STORAGE read or reset), so ground stations see the new ones."""
         self._list_next = 0
 
     def update(self) -> None:

@@ -174,6 +174,7 @@ def test_params_get_set_refuse_save_load(vehicle, tmp_path):
     assert _ok(gcs_cli(vehicle, "param", "get", "wp_ku")).split() == ["WP_KU", "0.7"]
     line = _one_line_error(gcs_cli(vehicle, "param", "set", "WP_KU", "99"), 1)
     assert "WP_KU" in line and "refused 99" in line and "kept 0.7" in line
+    assert "out of range [0, 3]" in line                  # the vehicle's reason, sent just after its answer
     line = _one_line_error(gcs_cli(vehicle, "param", "get", "NO_SUCH_PARAM"), 1)
     assert "NO_SUCH_PARAM" in line
     listing = _ok(gcs_cli(vehicle, "param", "list"))

@@ -173,6 +173,13 @@ def test_long_statustext_is_chunked_and_a_short_one_is_not(bench):
     assert len(chunks) == 3 and len({m.id for m in chunks}) == 1 and chunks[0].id != 0
     assert [m.chunk_seq for m in chunks] == [0, 1, 2]
     assert "".join(m.text for m in chunks) == " ".join((text + " with a newline").split())
+    # exactly 100 characters: two full chunks, then an empty one ends the text
+    bench.link.statustext(MSG.MAV_SEVERITY_INFO, "y" * 100)
+    bench.flush()
+    bench.step()
+    chunks = [m for m in bench.take() if m.get_type() == "STATUSTEXT"]
+    assert [len(m.text) for m in chunks] == [50, 50, 0] and [m.chunk_seq for m in chunks] == [0, 1, 2]
+    assert len({m.id for m in chunks}) == 1
 
 
 def test_sys_status_reports_health_and_counters(bench):

@@ -20,6 +20,8 @@ def cases(tmp_path):
     out_of_range.write_text("[PLANT]\nTIMEOUT = -4\n")
     bad_gains = tmp_path / "gains.toml"
     bad_gains.write_text("format_version = 99\n")
+    bad_store = tmp_path / "store.toml"
+    bad_store.write_text("[WP]\nKU = 99\n")
     return [
         (["--rate", "abc"], "--rate"),
         (["--rate", "5000"], "LOOP_RATE"),
@@ -44,6 +46,9 @@ def cases(tmp_path):
         (["--cpu", "-1"], "--cpu"),
         (["--duration", "0"], "--duration"),
         (["--realtime", "--lockstep"], "--lockstep"),
+        (["--param-store", str(bad_store)], "--param-store"),
+        (["--param-store", str(tmp_path / "no" / "dir" / "s.toml")], "does not exist"),
+        (["--param-store", str(tmp_path)], "is a directory"),
         (["--bogus"], "--bogus"),
     ]
 

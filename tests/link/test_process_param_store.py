@@ -1,0 +1,136 @@
+"""Parameter storage of the real firmware process: a PARAM_SET survives a restart, the command line still wins,
+and MAV_CMD_PREFLIGHT_STORAGE writes, reads and resets it (refused while armed, and read/write without a store)."""
+from __future__ import annotations
+
+import pytest
+
+from gcs.client import VehicleClient
+from tests.conftest import free_udp_port, wait_until
+from tests.fwproc import ScriptedPlant, firmware_args
+
+mavlink = pytest.importorskip("pymavlink.dialects.v20.common")
+
+STORAGE = mavlink.MAV_CMD_PREFLIGHT_STORAGE
+RESET = 2          # PARAM_RESET_CONFIG_DEFAULT (PARAM_RESET_FACTORY_DEFAULT in pymavlink 2.4.50's common.xml)
+
+
+class Vehicle:
+    """One firmware process (real time, no plant states needed) and a ground station on its link."""
+
+    def __init__(self, spawn, *extra: str):
+        self.plant = ScriptedPlant()
+        port = free_udp_port()
+        self.gcs = VehicleClient(f"udpin:127.0.0.1:{port}")
+        self.proc = spawn(firmware_args(self.plant.port, port, "--realtime", "--rate", "20", *extra), name="fw")
+        self.gcs.wait_heartbeat(timeout_s=20)
+
+    def stop(self) -> None:
+        self.proc.stop()
+        self.gcs.close()
+        self.plant.close()
+
+
+def test_a_param_set_survives_a_restart_and_the_command_line_wins(spawn, tmp_path):
+    store = tmp_path / "store.toml"
+    v = Vehicle(spawn, "--param-store", str(store))
+    try:
+        assert v.gcs.param_get("WP_KU")[0] == pytest.approx(0.8)
+        assert v.gcs.param_set("WP_KU", 1.25) == pytest.approx(1.25)
+        assert v.gcs.param_set("CTL_TYPE", 1) == 1
+        # written by the 1 Hz task, not in the PARAM_SET
+        assert wait_until(lambda: store.exists() and "KU = 1.25" in store.read_text(), 5.0)
+        assert "TYPE = 1" in store.read_text()
+    finally:
+        v.stop()
+    assert v.proc.popen.returncode == 0
+
+    v = Vehicle(spawn, "--param-store", str(store))
+    try:
+        assert v.gcs.param_get("WP_KU")[0] == pytest.approx(1.25)
+        assert v.gcs.param_get("CTL_TYPE")[0] == 1
+    finally:
+        v.stop()
+
+    v = Vehicle(spawn, "--param-store", str(store), "--param", "WP_KU=0.5", "--controller", "pid")
+    try:
+        assert v.gcs.param_get("WP_KU")[0] == pytest.approx(0.5)
+        assert v.gcs.param_get("CTL_TYPE")[0] == 0
+    finally:
+        v.stop()
+    assert "KU = 1.25" in store.read_text()                  # a one-run override is not stored
+
+
+def test_preflight_storage_write_read_and_reset(spawn, tmp_path):
+    store = tmp_path / "store.toml"
+    v = Vehicle(spawn, "--param-store", str(store), "--param", "WP_KS=2.0")
+    g = v.gcs
+    try:
+        assert g.param_set("WP_KU", 1.5) == pytest.approx(1.5)
+        assert g.command(STORAGE, mavlink.PARAM_WRITE_PERSISTENT, -1) == mavlink.MAV_RESULT_ACCEPTED
+        assert "KU = 1.5" in store.read_text()               # written before the ACK
+        assert g.param_set("WP_KU", 2.5) == pytest.approx(2.5)
+        assert g.command(STORAGE, mavlink.PARAM_READ_PERSISTENT, -1) == mavlink.MAV_RESULT_ACCEPTED
+        assert g.param_get("WP_KU")[0] == pytest.approx(1.5)  # the stored value again
+
+        assert g.command(STORAGE, RESET, -1) == mavlink.MAV_RESULT_ACCEPTED
+        # the vehicle announces the new values itself (every PARAM_VALUE, as after a PARAM_REQUEST_LIST)
+        pv = g.wait("PARAM_VALUE", 3.0, "PARAM_VALUE of WP_KU", cond=lambda m: m.param_id == "WP_KU")
+        assert pv.param_value == pytest.approx(0.8)
+        assert g.param_get("WP_KU")[0] == pytest.approx(0.8)
+        assert g.param_get("WP_KS")[0] == pytest.approx(2.0)  # the start-up value is the default of the run
+        assert "KU =" not in store.read_text()
+
+        # armed (forced: no plant state): refused, nothing changes
+        assert g.param_set("WP_KU", 1.75) == pytest.approx(1.75)
+        g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196)
+        assert g.command(STORAGE, RESET, -1, check=False) == \
+            mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        assert g.param_get("WP_KU")[0] == pytest.approx(1.75)
+        g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        assert g.command(STORAGE, 7, -1, check=False) == mavlink.MAV_RESULT_DENIED     # no such action
+    finally:
+        v.stop()
+    assert "KU = 1.75" in store.read_text()                  # written at shutdown at the latest
+
+
+def test_without_a_store_write_and_read_are_denied_and_reset_works(spawn):
+    v = Vehicle(spawn)
+    g = v.gcs
+    try:
+        assert g.param_set("WP_KU", 1.5) == pytest.approx(1.5)
+        for action in (mavlink.PARAM_WRITE_PERSISTENT, mavlink.PARAM_READ_PERSISTENT):
+            assert g.command(STORAGE, action, -1, check=False) == mavlink.MAV_RESULT_DENIED
+        assert "--param-store" in g.last_statustext()
+        assert g.param_get("WP_KU")[0] == pytest.approx(1.5)
+        assert g.command(STORAGE, RESET, -1) == mavlink.MAV_RESULT_ACCEPTED
+        assert g.param_get("WP_KU")[0] == pytest.approx(0.8)
+    finally:
+        v.stop()
+
+
+def test_auv_gcs_param_store_and_reset(spawn, tmp_path):
+    import subprocess
+
+    from tests.conftest import PYTHON
+    store = tmp_path / "store.toml"
+    v = Vehicle(spawn, "--param-store", str(store), "--param", "FS_GCS_TIMEOUT=60")
+    port = v.gcs.conn.port.getsockname()[1]
+    v.gcs.close()                                            # the ground-station port is auv-gcs's now
+
+    def cli(*args):
+        return subprocess.run([PYTHON, "-m", "gcs", "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "20",
+                               "param", *args], capture_output=True, text=True, timeout=60)
+    try:
+        assert cli("set", "WP_KU", "1.5").returncode == 0
+        r = cli("store")
+        assert r.returncode == 0 and "Parameters stored" in r.stdout, (r.stdout, r.stderr)
+        assert "KU = 1.5" in store.read_text()
+        r = cli("reset")
+        assert r.returncode == 0 and "reset to defaults" in r.stdout, (r.stdout, r.stderr)
+        assert cli("get", "WP_KU").stdout.split() == ["WP_KU", "0.8"]
+        assert "KU =" not in store.read_text()
+        r = cli("store", "extra")
+        assert r.returncode == 2 and "expected 0 argument" in r.stderr
+    finally:
+        v.proc.stop()
+        v.plant.close()
