@@ -8,6 +8,7 @@
   supervision and the 1 Hz timing report at their own rates (``scheduler.py``; ``docs/firmware.md``).
   Lockstep (default): one tick per new plant stamp, no sleeping, the socket is waited on with a short timeout.
   Real time (``--realtime``): absolute deadlines on the monotonic clock, sleep then spin.
+- MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: the same stop, then (reboot) the process starts again in place.
 - SIGINT/SIGTERM: thrust to zero (a zero HIL_ACTUATOR_CONTROLS, disarmed), a last STATUSTEXT, the timing table
   (also on other exits with ``--perf``), exit 0. A bad argument or file: one line on stderr, exit 2.
 """
@@ -34,6 +35,7 @@ MODE_NAMES = {name: getattr(Mode, name)          # --mode NAME -> ArduSub number
               for name in ("MANUAL", "STABILIZE", "ALT_HOLD", "AUTO", "GUIDED", "POSHOLD", "SURFACE")}
 IDLE_WAIT_S = 0.02                 # lockstep: longest block on the plant socket before the wall-paced tasks run
 PLANT_CHECK_HZ = 20.0              # failsafe supervision rate (wall)
+REBOOTED_ENV = "AUV_FIRMWARE_REBOOTED"   # set across a MAVLink-commanded reboot (the process starts again)
 
 
 class UsageError(Exception):
@@ -217,10 +219,12 @@ class Firmware:
             text = str(e)
             raise UsageError(text if text.startswith("--gcs") else f"--gcs {args.gcs}: {text}") from None
         self.plant.notify = self._notify
+        self.gcs.on_reboot = self._on_reboot
+        self.reboot = False
         self._start_mode = mode
         self.plant.on_first_state = self._first_state
-        if args.arm:
-            core.arm(True)
+        if args.arm and not os.environ.get(REBOOTED_ENV):
+            core.arm(True)              # not after a reboot: a vehicle never arms itself at boot
         self._build_scheduler(rate)
         params.on_change(self._on_param)
         self.stop_reason = None
@@ -308,6 +312,11 @@ class Firmware:
             self.plant.timeout_s = value
         elif name == "LINK_RATE":
             self.sched.set_task_rate("gcs_link", value)
+
+    def _on_reboot(self, reboot: bool) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (after its ACK): stop like on SIGTERM; ``main`` then starts again."""
+        self.reboot = reboot
+        self.request_stop("reboot" if reboot else "shutdown")
 
     # --- run ----------------------------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
@@ -446,7 +455,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"firmware: stopped ({fw.stop_reason}): {fw.perf.ticks} ticks, plant rx {fw.health.plant_rx}, "
           f"dup {fw.health.plant_dup}, bad {fw.health.plant_bad}, timeouts {fw.health.plant_timeouts}",
           file=sys.stderr, flush=True)
+    if fw.reboot:
+        _reboot(argv)
     return 0
+
+
+def _reboot(argv: list[str] | None) -> None:
+    """Start again in this process (same PID, same arguments), like a board reset: the parameter store is read
+    again, the mission is gone, and ``--arm`` is not applied (``REBOOTED_ENV``)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    os.environ[REBOOTED_ENV] = "1"
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, [sys.executable, "-m", "firmware_py", *args])
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
     auv-gcs [--connect URL] [--tlog FILE] COMMAND ...
       upload FILE [--local]      download [FILE]      clear
-      arm | disarm | mode NAME | start
+      arm | disarm | mode NAME | start | reboot
       param list | get NAME | set NAME VALUE | save FILE | load FILE | store | reset
       run FILE [--local] [--station-keep S] [--timeout S] [--disarm]
       log --out FILE.tlog [--csv FILE] [--duration S]
@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("mode", help=f"set the flight mode ({', '.join(MODES)})")
     s.add_argument("name")
     sub.add_parser("start", help="MISSION_START")
+    sub.add_parser("reboot", help="reboot the autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; refused while armed)")
     s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE | "
                        "store (into the vehicle's persistent storage) | reset (all to the vehicle's defaults)")
     s.add_argument("action", choices=["list", "get", "set", "save", "load", "store", "reset"])
@@ -266,6 +267,10 @@ def _dispatch(a, c: VehicleClient) -> int:
     if a.cmd == "start":
         c.start_mission()
         print("mission started")
+        return 0
+    if a.cmd == "reboot":
+        said = c.reboot()
+        print(said or "rebooting")
         return 0
     if a.cmd == "param":
         return _param(a, c)

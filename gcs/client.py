@@ -529,6 +529,13 @@ class VehicleClient:
             return float(pv.param_value)
         raise LinkError(f"parameter {name}: no PARAM_VALUE after PARAM_SET")
 
+    def reboot(self, timeout_s: float = 3.0) -> str:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, param1 1: reboot the autopilot. Returns what it said (STATUSTEXT),
+        LinkError when it refused (e.g. armed)."""
+        texts = self.statustext_count
+        self.command(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1.0, timeout_s=timeout_s, retries=1)
+        return self.statustext_since(texts, 1.0)
+
     def param_storage(self, action: int, timeout_s: float = 3.0) -> str:
         """MAV_CMD_PREFLIGHT_STORAGE, param1 = ``action``: 1 writes the vehicle's parameter store, 2 resets every
         parameter to the vehicle's defaults (param2 -1: no mission action). Returns what the vehicle said about

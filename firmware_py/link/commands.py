@@ -3,7 +3,8 @@
 - every COMMAND_LONG / COMMAND_INT addressed to this vehicle is answered by one COMMAND_ACK; an unknown command
   at once with MAV_RESULT_UNSUPPORTED; a NaN parameter means "unset" (MAVSDK sends NaN for unused params)
 - supported: COMPONENT_ARM_DISARM, DO_SET_MODE, MISSION_START, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
-  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES, PREFLIGHT_STORAGE
+  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES, PREFLIGHT_STORAGE,
+  PREFLIGHT_REBOOT_SHUTDOWN (when the process gave the link ``on_reboot``)
 - flight modes in ArduSub numbering (the HEARTBEAT custom_mode), and the PX4 main/sub-mode encoding that MAVSDK
   sends to an autopilot it does not take for ArduPilot (``decode_mode``)
 
@@ -108,6 +109,7 @@ class CommandHandler:
             mavlink.MAV_CMD_GET_HOME_POSITION: self._get_home_position,
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
             mavlink.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
+            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot_shutdown,
         }
         self.acks = 0
 
@@ -294,6 +296,25 @@ class CommandHandler:
         link.statustext(mavlink.MAV_SEVERITY_INFO, text)
         # values changed on the vehicle's side: announce them all, as a PARAM_REQUEST_LIST would
         return mavlink.MAV_RESULT_ACCEPTED, (link.param_protocol.send_all if changed else None)
+
+    def _reboot_shutdown(self, p, m):
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, param1 (the autopilot): 0 nothing, 1 reboot, 2 shut down; 3 (to the
+        bootloader) and the other components' params are not ours. Refused while armed. The ACK goes out first;
+        the process then stops as on SIGTERM (thrust zero, parameters stored) and, for a reboot, starts again."""
+        link = self.link
+        if not _set(p[0]) or p[0] == 0:
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        action = _int(p[0], 1, 3)
+        if action is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        if action == 3 or link.on_reboot is None:             # no bootloader; an in-process link cannot restart
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        if link.core.armed:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Reboot refused: disarm first")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
+        reboot = action == 1
+        link.statustext(mavlink.MAV_SEVERITY_NOTICE, "Rebooting" if reboot else "Shutting down")
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.on_reboot(reboot)
 
 
 def _reason(e: Exception) -> str:

@@ -147,6 +147,7 @@ class GcsLink:
         declare_link_params(params)
         # MAV_CMD_PREFLIGHT_STORAGE works on this; without a file a reset still restores the start-up values
         self.param_store = param_store if param_store is not None else ParamStore(params)
+        self.on_reboot = None          # callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)
         self.stats = LinkStats()
         self.vehicle_time_us = 0
         self.wall_s = 0.0

@@ -1,5 +1,6 @@
 """Parameter storage of the real firmware process: a PARAM_SET survives a restart, the command line still wins,
-and MAV_CMD_PREFLIGHT_STORAGE writes, reads and resets it (refused while armed, and read/write without a store)."""
+and MAV_CMD_PREFLIGHT_STORAGE writes, reads and resets it (refused while armed, and read/write without a store);
+MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN restarts the process in place (with the stored values) or ends it."""
 from __future__ import annotations
 
 import pytest
@@ -119,18 +120,47 @@ def test_auv_gcs_param_store_and_reset(spawn, tmp_path):
 
     def cli(*args):
         return subprocess.run([PYTHON, "-m", "gcs", "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "20",
-                               "param", *args], capture_output=True, text=True, timeout=60)
+                               *args], capture_output=True, text=True, timeout=60)
     try:
-        assert cli("set", "WP_KU", "1.5").returncode == 0
-        r = cli("store")
+        assert cli("param", "set", "WP_KU", "1.5").returncode == 0
+        r = cli("param", "store")
         assert r.returncode == 0 and "Parameters stored" in r.stdout, (r.stdout, r.stderr)
         assert "KU = 1.5" in store.read_text()
-        r = cli("reset")
+        r = cli("reboot")
+        assert r.returncode == 0 and "Rebooting" in r.stdout, (r.stdout, r.stderr)
+        assert cli("param", "get", "WP_KU").stdout.split() == ["WP_KU", "1.5"]    # from the store, after the boot
+        r = cli("param", "reset")
         assert r.returncode == 0 and "reset to defaults" in r.stdout, (r.stdout, r.stderr)
-        assert cli("get", "WP_KU").stdout.split() == ["WP_KU", "0.8"]
+        assert cli("param", "get", "WP_KU").stdout.split() == ["WP_KU", "0.8"]
         assert "KU =" not in store.read_text()
-        r = cli("store", "extra")
+        r = cli("param", "store", "extra")
         assert r.returncode == 2 and "expected 0 argument" in r.stderr
     finally:
         v.proc.stop()
         v.plant.close()
+
+
+def test_reboot_starts_again_in_place_with_the_stored_parameters_and_shutdown_ends(spawn, tmp_path):
+    store = tmp_path / "store.toml"
+    v = Vehicle(spawn, "--param-store", str(store), "--arm")
+    g = v.gcs
+    pid = v.proc.popen.pid
+    REBOOT = mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+    try:
+        assert g.param_set("WP_KU", 1.5) == pytest.approx(1.5)
+        assert g.command(REBOOT, 1, check=False) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED   # armed
+        g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        assert g.command(REBOOT, 3, check=False) == mavlink.MAV_RESULT_UNSUPPORTED           # bootloader
+        before = g.wait("SYSTEM_TIME", 5.0, "SYSTEM_TIME").time_boot_ms
+        assert g.command(REBOOT, 1) == mavlink.MAV_RESULT_ACCEPTED
+        # the same process boots again: vehicle time starts over, the stored value is back, not armed
+        again = g.wait("SYSTEM_TIME", 20.0, "SYSTEM_TIME after the reboot", cond=lambda m: m.time_boot_ms < before)
+        assert again is not None and v.proc.popen.poll() is None and v.proc.popen.pid == pid
+        hb = g.wait("HEARTBEAT", 5.0, "HEARTBEAT", cond=lambda m: m.type == mavlink.MAV_TYPE_SUBMARINE)
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED      # --arm is not applied at a reboot
+        assert g.param_get("WP_KU")[0] == pytest.approx(1.5)
+        assert g.command(REBOOT, 2) == mavlink.MAV_RESULT_ACCEPTED         # shut down: the process ends, 0
+        assert v.proc.popen.wait(20) == 0
+    finally:
+        v.stop()
+    assert "stopped (reboot)" in v.proc.output() and "stopped (shutdown)" in v.proc.output()
