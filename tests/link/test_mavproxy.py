@@ -2,7 +2,7 @@
 
 MAVProxy 1.8.75 (the ``test`` extra) connects to the firmware's ground-station link, and the test types into its
 shell through a pipe: ``param fetch``, ``param show``, ``param set``, ``wp load`` of a QGC WPL 110 file, ``wp
-list``, ``mode POSHOLD``, ``arm throttle``. It checks MAVProxy's own output (no "fence breach", no FTP timeouts:
+list``, ``mode POSHOLD``, ``arm throttle``, ``disarm``, ``reboot``. It checks MAVProxy's own output (no "fence breach", no FTP timeouts:
 the parameters arrive at once) and the vehicle itself, through a pymavlink client on a MAVProxy output: the
 parameter really changed, the HEARTBEAT shows custom_mode 16 (POSHOLD) and the armed bit.
 
@@ -155,6 +155,21 @@ def test_mavproxy_drives_the_vehicle(spawn, tmp_path):
         hb = watch(obs, lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
                    and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 5, "armed HEARTBEAT")
         assert hb.custom_mode == 16 and hb.type == mavlink.MAV_TYPE_SUBMARINE
+
+        mark = mp.send("reboot")                       # refused while armed
+        mp.wait(r"PREFLIGHT_REBOOT_SHUTDOWN: TEMPORARILY_REJECTED", 10, mark)
+        mark = mp.send("disarm")
+        mp.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 10, mark)
+        mark = mp.send("reboot")
+        mp.wait(r"PREFLIGHT_REBOOT_SHUTDOWN: ACCEPTED", 10, mark)
+        assert wait_until(lambda: "stopped (reboot)" in fw.output(), 10), fw.output()
+        # the same process boots again: a fresh vehicle (MANUAL, disarmed) that MAVProxy keeps talking to
+        hb = watch(obs, lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 and m.custom_mode == 19,
+                   20, "HEARTBEAT after the reboot")
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        obs.mav.param_request_read_send(1, 1, b"WP_KU", -1)
+        pv = watch(obs, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "WP_KU", 10, "WP_KU")
+        assert pv.param_value == pytest.approx(0.8, abs=1e-6)   # no --param-store: the start-up value again
 
         out = mp.output()
         assert "fence breach" not in out
