@@ -229,6 +229,10 @@ class AutopilotCore:
             self.guidance.start_hold(self.state, *self.guided_target)
         return True
 
+    def clear_guided_target(self) -> None:
+        """Forget the GUIDED target: GUIDED, entered next, holds where it is entered."""
+        self.guided_target = None
+
     def set_mode(self, mode: int) -> bool:
         """Enter ``mode`` (ArduSub number); False for an unknown mode or AUTO without a mission."""
         st = self.state

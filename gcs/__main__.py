@@ -2,7 +2,7 @@
 
     auv-gcs [--connect URL] [--tlog FILE] COMMAND ...
       upload FILE [--local]      download [FILE]      clear
-      arm | disarm | mode NAME | start | reboot
+      arm | disarm | mode NAME | start | reboot | goto NORTH EAST DEPTH [--global]
       param list | get NAME | set NAME VALUE | save FILE | load FILE | store | reset
       run FILE [--local] [--station-keep S] [--timeout S] [--disarm]
       log --out FILE.tlog [--csv FILE] [--duration S]
@@ -24,6 +24,7 @@ import tomllib
 from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
+from firmware_py.geo import global_from_ned
 from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
@@ -52,6 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     sub.add_parser("start", help="MISSION_START")
     sub.add_parser("reboot", help="reboot the autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; refused while armed)")
+    s = sub.add_parser("goto", help="GUIDED: go to a point and keep station there (MAV_CMD_DO_REPOSITION)")
+    s.add_argument("north", metavar="NORTH", help="metres north of home (latitude, degrees, with --global)")
+    s.add_argument("east", metavar="EAST", help="metres east of home (longitude, degrees, with --global)")
+    s.add_argument("depth", metavar="DEPTH", help="depth, metres (positive down)")
+    s.add_argument("--global", dest="global_", action="store_true", help="NORTH EAST are latitude and longitude")
     s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE | "
                        "store (into the vehicle's persistent storage) | reset (all to the vehicle's defaults)")
     s.add_argument("action", choices=["list", "get", "set", "save", "load", "store", "reset"])
@@ -95,6 +101,17 @@ def _validate(a) -> None:
             a.mode_number = mode_number(a.name)
         except LinkError as e:
             raise UsageError(str(e)) from None
+    if a.cmd == "goto":
+        try:
+            a.point = tuple(float(v) for v in (a.north, a.east, a.depth))
+        except ValueError:
+            raise UsageError(f"goto {a.north} {a.east} {a.depth}: three numbers expected") from None
+        if not all(math.isfinite(v) for v in a.point):
+            raise UsageError(f"goto {a.north} {a.east} {a.depth}: not finite")
+        if a.point[2] < 0:
+            raise UsageError(f"goto: depth {a.depth} is above the surface (depth is positive down)")
+        if a.global_ and not (-90 <= a.point[0] <= 90 and -180 <= a.point[1] <= 180):
+            raise UsageError(f"goto --global {a.north} {a.east}: latitude or longitude out of range")
     if a.cmd == "param":
         need = {"list": (0, 1), "get": (1, 1), "set": (2, 2), "save": (1, 1), "load": (1, 1), "store": (0, 0),
                 "reset": (0, 0)}[a.action]
@@ -267,6 +284,16 @@ def _dispatch(a, c: VehicleClient) -> int:
     if a.cmd == "start":
         c.start_mission()
         print("mission started")
+        return 0
+    if a.cmd == "goto":
+        n, e, d = a.point
+        if a.global_:
+            lat, lon = n, e
+        else:
+            home = c.get_home()
+            lat, lon = global_from_ned(n, e, home.lat_deg, home.lon_deg)
+        c.goto(lat, lon, d)
+        print(f"going to {lat:.7f} {lon:.7f} at {d:g} m (GUIDED)")
         return 0
     if a.cmd == "reboot":
         said = c.reboot()

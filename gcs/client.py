@@ -306,13 +306,23 @@ class VehicleClient:
         self.send_heartbeat()
         return hb
 
-    def command(self, cmd: int, *params: float, timeout_s: float = 1.0, retries: int = 3, check: bool = True) -> int:
-        """COMMAND_LONG until its COMMAND_ACK; returns MAV_RESULT (raises LinkError unless ACCEPTED if ``check``)."""
+    def command(self, cmd: int, *params: float, timeout_s: float = 1.0, retries: int = 3, check: bool = True,
+                position: tuple[int, int, int] | None = None) -> int:
+        """COMMAND_LONG until its COMMAND_ACK; returns MAV_RESULT (raises LinkError unless ACCEPTED if ``check``).
+
+        ``position`` = (frame, x, y): send COMMAND_INT instead, with x and y as integers (lat/lon x 1e7) and
+        params 1-4 and 7 (z) from ``params``.
+        """
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         name = _enum_name("MAV_CMD", cmd)
         texts = self.statustext_count
         for confirmation in range(retries):
-            self.conn.mav.command_long_send(self.target_system, self.target_component, cmd, confirmation, *p)
+            if position is None:
+                self.conn.mav.command_long_send(self.target_system, self.target_component, cmd, confirmation, *p)
+            else:
+                frame, x, y = position
+                self.conn.mav.command_int_send(self.target_system, self.target_component, frame, cmd, 0, 0,
+                                               *p[:4], int(x), int(y), p[6])
             try:
                 while True:
                     ack = self.wait("COMMAND_ACK", timeout_s, f"COMMAND_ACK for {name}",
@@ -528,6 +538,13 @@ class VehicleClient:
                                 + (f" ({why})" if why else ""))
             return float(pv.param_value)
         raise LinkError(f"parameter {name}: no PARAM_VALUE after PARAM_SET")
+
+    def goto(self, lat_deg: float, lon_deg: float, depth_m: float, timeout_s: float = 3.0) -> None:
+        """MAV_CMD_DO_REPOSITION (COMMAND_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT, altitude = -depth) with the flag that
+        enters GUIDED: the vehicle goes there and keeps station. LinkError when it refused."""
+        self.command(mavlink.MAV_CMD_DO_REPOSITION, -1.0, float(mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), 0.0,
+                     math.nan, 0.0, 0.0, -float(depth_m), timeout_s=timeout_s,
+                     position=(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, round(lat_deg * 1e7), round(lon_deg * 1e7)))
 
     def reboot(self, timeout_s: float = 3.0) -> str:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, param1 1: reboot the autopilot. Returns what it said (STATUSTEXT),

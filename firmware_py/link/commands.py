@@ -4,7 +4,7 @@
   at once with MAV_RESULT_UNSUPPORTED; a NaN parameter means "unset" (MAVSDK sends NaN for unused params)
 - supported: COMPONENT_ARM_DISARM, DO_SET_MODE, MISSION_START, DO_SET_MISSION_CURRENT, SET_MESSAGE_INTERVAL,
   GET_MESSAGE_INTERVAL, REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES, PREFLIGHT_STORAGE,
-  PREFLIGHT_REBOOT_SHUTDOWN (when the process gave the link ``on_reboot``)
+  PREFLIGHT_REBOOT_SHUTDOWN (when the process gave the link ``on_reboot``), DO_REPOSITION (``link/guided.py``)
 - flight modes in ArduSub numbering (the HEARTBEAT custom_mode), and the PX4 main/sub-mode encoding that MAVSDK
   sends to an autopilot it does not take for ArduPilot (``decode_mode``)
 
@@ -110,6 +110,7 @@ class CommandHandler:
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
             mavlink.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot_shutdown,
+            mavlink.MAV_CMD_DO_REPOSITION: lambda p, m: self.link.guided.reposition(p, m),
         }
         self.acks = 0
 
@@ -159,6 +160,8 @@ class CommandHandler:
             link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {what} not supported")
             return mavlink.MAV_RESULT_DENIED
         was = link.core.mode
+        if mode == MODE_GUIDED and was != MODE_GUIDED:
+            link.core.clear_guided_target()      # as ArduSub: GUIDED starts by holding where it is entered
         if not link.core.set_mode(mode):
             link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {MODE_NAMES.get(mode, mode)} refused")
             return mavlink.MAV_RESULT_DENIED

@@ -35,6 +35,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
 from firmware_py.link.ftp import nak_payload
+from firmware_py.link.guided import GuidedHandler
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
@@ -67,7 +68,9 @@ LINK_PARAMS: tuple[ParamDef, ...] = (
 
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED     # GUIDED targets (link/guided.py)
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
 
 MAX_RX_PER_UPDATE = 64          # messages taken per update; the rest wait in the socket for the next one
 RX_BUDGET_S = 0.001             # and at most this long spent on them, so a flood cannot stall the loop
@@ -179,6 +182,7 @@ class GcsLink:
         self.commands = CommandHandler(self)
         self.param_protocol = ParamProtocol(self)
         self.telemetry = Telemetry(self)
+        self.guided = GuidedHandler(self)
         pp, cmd, mp = self.param_protocol, self.commands, self.missions
         self._dispatch = {
             "HEARTBEAT": self._on_heartbeat,
@@ -190,6 +194,8 @@ class GcsLink:
             "PARAM_SET": pp.handle_set,
             "TIMESYNC": self._on_timesync,
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "SET_POSITION_TARGET_LOCAL_NED": self.guided.handle_local,
+            "SET_POSITION_TARGET_GLOBAL_INT": self.guided.handle_global,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
 

@@ -113,7 +113,8 @@ class MissionProtocol:
         self._ack(up.sysid, up.compid, result)
         self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission upload failed: {text}")
 
-    def _limits(self) -> MissionLimits:
+    def limits(self) -> MissionLimits:
+        """The waypoint limits as the parameters set them now (MIS_MAX_DEPTH, MIS_MAX_DIST)."""
         p = self.link.params
         return MissionLimits(max_depth_m=p.get("MIS_MAX_DEPTH"), max_dist_m=p.get("MIS_MAX_DIST"))
 
@@ -149,7 +150,7 @@ class MissionProtocol:
             self.upload = None
             self._replace([self.store.home], sysid, compid)
             return
-        self.store.limits = self._limits()
+        self.store.limits = self.limits()
         self.upload = _Upload(sysid, compid, m.count, wall_s)   # a repeated COUNT from the same GCS restarts
         if not self._home_on_wire():
             self.upload.items.append(self.store.home)           # the store's item 0; wire item k is its k + 1
@@ -157,6 +158,9 @@ class MissionProtocol:
 
     def _on_item(self, m, wall_s: float) -> None:
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
+        if m.current == 2 and m.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+            self.link.guided.goto_item(m, wall_s)      # ArduPilot's guided goto, not part of an upload
+            return
         if not self._is_plain_mission(m):
             self._ack(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED, m.mission_type)
             return

@@ -10,7 +10,8 @@ import pytest
 import gcs  # noqa: F401
 from pymavlink import mavutil
 
-from gcs.client import VehicleClient
+from firmware_py.geo import global_from_ned
+from gcs.client import LinkError, VehicleClient
 from gcs.missions import FRAME_LOCAL_NED, Home, load_mission, save_mission, table1_path
 from tests.conftest import PYTHON, Proc, free_udp_port
 
@@ -191,6 +192,22 @@ def test_params_get_set_refuse_save_load(vehicle, tmp_path):
     out = _ok(gcs_cli(vehicle, "param", "load", str(saved), timeout_s=120))
     assert "loaded" in out
     assert _ok(gcs_cli(vehicle, "param", "get", "WP_KU")).split() == ["WP_KU", "0.7"]
+
+
+def test_goto_enters_guided_and_sets_the_target(vehicle):
+    _one_line_error(gcs_cli(vehicle, "goto", "10", "5", "-2"), 2)            # above the surface
+    _one_line_error(gcs_cli(vehicle, "goto", "10", "x", "2"), 2)
+    out = _ok(gcs_cli(vehicle, "goto", "12", "-6", "3"))
+    assert "GUIDED" in out
+    with VehicleClient(vehicle) as c:
+        c.wait_heartbeat(20)
+        hb = c.wait("HEARTBEAT", 5, "HEARTBEAT", cond=lambda m: m.type == mavlink.MAV_TYPE_SUBMARINE)
+        assert hb.custom_mode == 4                                            # GUIDED
+        lat, lon = global_from_ned(120.0, 0.0, HOME.lat_deg, HOME.lon_deg)
+        with pytest.raises(LinkError, match="DENIED"):
+            c.goto(lat, lon, 5000.0)                                          # below the rated depth
+    line = _one_line_error(gcs_cli(vehicle, "goto", "--global", "38.4", "-9.3", "6000"), 1)
+    assert "DENIED" in line and "rated" in line                               # the vehicle's reason
 
 
 def test_no_vehicle_is_a_one_line_error():

@@ -62,7 +62,9 @@ def test_autopilot_version_capabilities(bench, how):
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     v = bench.expect("AUTOPILOT_VERSION")
     for cap in (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT, mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
-                mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2):
+                mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+                mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT):
         assert v.capabilities & cap, cap
     assert not v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     assert not v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE

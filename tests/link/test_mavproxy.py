@@ -2,7 +2,7 @@
 
 MAVProxy 1.8.75 (the ``test`` extra) connects to the firmware's ground-station link, and the test types into its
 shell through a pipe: ``param fetch``, ``param show``, ``param set``, ``wp load`` of a QGC WPL 110 file, ``wp
-list``, ``mode POSHOLD``, ``arm throttle``, ``disarm``, ``reboot``. It checks MAVProxy's own output (no "fence breach", no FTP timeouts:
+list``, ``mode POSHOLD``, ``arm throttle``, ``mode GUIDED`` and ``guided LAT LON ALT``, ``disarm``, ``reboot``. It checks MAVProxy's own output (no "fence breach", no FTP timeouts:
 the parameters arrive at once) and the vehicle itself, through a pymavlink client on a MAVProxy output: the
 parameter really changed, the HEARTBEAT shows custom_mode 16 (POSHOLD) and the armed bit.
 
@@ -155,6 +155,13 @@ def test_mavproxy_drives_the_vehicle(spawn, tmp_path):
         hb = watch(obs, lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
                    and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 5, "armed HEARTBEAT")
         assert hb.custom_mode == 16 and hb.type == mavlink.MAV_TYPE_SUBMARINE
+
+        mark = mp.send("mode GUIDED")
+        mp.wait(r"Mode GUIDED", 10, mark)
+        lat, lon = global_from_ned(20.0, 10.0, *HOME)
+        mark = mp.send(f"guided {lat:.7f} {lon:.7f} -4")   # a MISSION_ITEM_INT with current = 2, 4 m deep
+        pt = watch(obs, lambda m: m.get_type() == "POSITION_TARGET_LOCAL_NED", 10, "the guided target")
+        assert (pt.x, pt.y, pt.z) == (pytest.approx(20.0, abs=0.05), pytest.approx(10.0, abs=0.05), 4.0)
 
         mark = mp.send("reboot")                       # refused while armed
         mp.wait(r"PREFLIGHT_REBOOT_SHUTDOWN: TEMPORARILY_REJECTED", 10, mark)
