@@ -8,7 +8,8 @@
 - MISSION_ITEM_INT / MISSION_ITEM with ``current = 2``: ArduPilot's "guided goto" (MAVProxy's ``guided LAT LON
   ALT``, QGroundControl's "Go to location"), any mission frame; answered with MISSION_ACK.
 - MAV_CMD_DO_REPOSITION (from ``link/commands.py``): lat/lon/alt, NaN keeps that part of the current target;
-  param2 bit 0 (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) enters GUIDED first.
+  param2 bit 0 (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) enters GUIDED first (QGroundControl's "Go to location" and
+  MAVSDK's ``goto_location`` set it).
 
 A target is the point the vehicle goes to and keeps station about, as in POSHOLD (guidance eq. 7); only
 positions are taken: a type_mask that ignores x, y and z (velocity, acceleration or attitude targets) is refused,
@@ -129,10 +130,10 @@ class GuidedHandler:
         flags = p[1] if p[1] == p[1] else 0.0
         if not (math.isfinite(flags) and flags == math.floor(flags) and 0 <= flags < 256):
             return mavlink.MAV_RESULT_DENIED, None
-        if link.core.mode != Mode.GUIDED:
-            if not int(flags) & 1:                       # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-                link.statustext(mavlink.MAV_SEVERITY_WARNING, "Reposition refused: not in GUIDED")
-                return mavlink.MAV_RESULT_DENIED, None
+        change_mode = bool(int(flags) & 1)               # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if link.core.mode != Mode.GUIDED and not change_mode:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Reposition refused: not in GUIDED")
+            return mavlink.MAV_RESULT_DENIED, None
         is_int = m.get_type() == "COMMAND_INT"
         frame = m.frame if is_int else FRAME_GLOBAL
         frame = _INT_FRAME.get(frame, frame)
@@ -204,11 +205,11 @@ class GuidedHandler:
         if not self.link.core.set_guided_target(n, e, d):
             raise MissionItemError(mavlink.MAV_MISSION_ERROR, "target not finite")
         self.accepted += 1
-        self.link.guarded_send(self._send_feedback)
+        self.link.guarded_send(self._send_feedback, self.link.core.guided_target)
 
-    def _send_feedback(self) -> None:
+    def _send_feedback(self, target: tuple[float, float, float]) -> None:
         link = self.link
-        n, e, d = link.core.guided_target
+        n, e, d = target
         link.mav.position_target_local_ned_send(int(link.vehicle_time_us // 1000) & 0xFFFFFFFF, FRAME_LOCAL_NED,
                                                 _FEEDBACK_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 

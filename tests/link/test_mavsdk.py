@@ -10,7 +10,8 @@ What the vehicle did is checked on the vehicle too, by a pymavlink client that M
 MAVSDK 4.1 has no table of ArduSub's flight modes ("Cannot translate flight mode to ArduPilot mode, for MAV_TYPE:
 12", the same against ArduSub): against the default ArduPilot HEARTBEAT, ``mission_raw.start_mission()`` fails
 and ``telemetry.flight_mode()`` reads UNKNOWN. With ``GCS_ARDUPILOT = 0`` MAVSDK sends PX4's mode encoding, which
-the vehicle decodes (``docs/mavlink.md``): the second test starts the mission and holds position that way
+the vehicle decodes (``docs/mavlink.md``): the second test starts the mission, holds position and goes to a point
+(``goto_location``: GUIDED) that way
 (``flight_mode()`` still reads UNKNOWN: the HEARTBEAT's custom mode stays ArduSub's number). Every process is
 stopped by PID.
 """
@@ -21,6 +22,7 @@ import time
 
 import pytest
 
+from firmware_py.geo import global_from_ned
 from tests.conftest import free_udp_port, wait_until
 from tests.fwproc import firmware_args, sitl_args
 
@@ -111,7 +113,12 @@ def test_mavsdk_connects_reads_sets_uploads_and_arms(spawn):
         assert pos.latitude_deg == pytest.approx(HOME[0], abs=1e-5)
         assert pos.longitude_deg == pytest.approx(HOME[1], abs=1e-5)
         assert -1.0 < pos.relative_altitude_m < 0.5                 # at the surface (depth is -altitude)
-        att = tel.attitude_euler()
+        def attitude():
+            a = tel.attitude_euler()
+            return a if math.isfinite(a.roll_deg) else None      # NaN until the first ATTITUDE arrived
+
+        att = wait_until(attitude, 15)
+        assert att, "no attitude from ATTITUDE"
         assert abs(att.roll_deg) < 5.0 and abs(att.pitch_deg) < 5.0
         assert tel.armed() is False
 
@@ -180,6 +187,13 @@ def test_mavsdk_changes_modes_with_a_generic_autopilot(spawn):
         assert wait_until(lambda: mission.mission_progress().current == 0, 10)   # flying to the first leg
         action.hold()
         heartbeat(obs, lambda m: m.custom_mode == 16, 10)                         # POSHOLD
+        # goto_location: MAV_CMD_DO_REPOSITION with the change-mode flag: GUIDED, the point its target
+        lat, lon = global_from_ned(20.0, -10.0, *HOME)
+        action.goto_location(lat, lon, -4.0, float("nan"))          # AMSL -4 m: 4 m deep, home at the surface
+        pt = obs.recv_match(type="POSITION_TARGET_LOCAL_NED", blocking=True, timeout=10)
+        assert pt is not None
+        assert (pt.x, pt.y, pt.z) == (pytest.approx(20.0, abs=0.05), pytest.approx(-10.0, abs=0.05), 4.0)
+        heartbeat(obs, lambda m: m.custom_mode == 4, 10)                          # GUIDED
         action.disarm()
         heartbeat(obs, lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 10)
         assert fw.alive(), fw.output()
