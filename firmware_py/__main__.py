@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param-store", metavar="FILE",
                    help="keep the parameters set at run time in FILE across restarts (read at start, written "
                         "within a second of a change; default: nothing is kept)")
+    p.add_argument("--mission-store", metavar="FILE",
+                   help="keep the mission in FILE across restarts (read at start, written within a second of an "
+                        "upload or clear; default: nothing is kept)")
     p.add_argument("--gains", metavar="FILE", help="gains file (default: the packaged data/gains.toml)")
     p.add_argument("--home", default=None, metavar="LAT,LON",
                    help=f"home position at the surface, degrees (default {DEFAULT_HOME[0]},{DEFAULT_HOME[1]})")
@@ -156,6 +159,7 @@ class Firmware:
         from .gains import GainsError, load_gains
         from .hal.sim import SimLink
         from .link.gcs import GcsLink, declare_link_params
+        from .mission.mission_file import MissionFileError
         from .param_store import ParamStore, check_store_path
         from .params import ParamError, build_default_table
         from .perf import Perf
@@ -192,6 +196,8 @@ class Firmware:
                 keep.add("CTL_TYPE")
             if args.param_store is not None:
                 check_store_path(args.param_store)
+            if args.mission_store is not None:
+                check_store_path(args.mission_store, "--mission-store")
             self.param_store = ParamStore(params, args.param_store, keep=keep)
             self.param_store.load()
         except ParamError as e:
@@ -213,11 +219,17 @@ class Firmware:
             raise UsageError(str(e)) from None
         try:
             self.gcs = GcsLink(args.gcs, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid,
-                               param_store=self.param_store)
+                               param_store=self.param_store, mission_file=args.mission_store)
         except (OSError, ValueError) as e:     # LinkError names the link already
             self.plant.close()
             text = str(e)
             raise UsageError(text if text.startswith("--gcs") else f"--gcs {args.gcs}: {text}") from None
+        try:
+            self.gcs.load_stored_mission()
+        except MissionFileError as e:
+            self.gcs.close()
+            self.plant.close()
+            raise UsageError(f"--mission-store {e}") from None
         self.plant.notify = self._notify
         self.gcs.on_reboot = self._on_reboot
         self.reboot = False
@@ -246,8 +258,8 @@ class Firmware:
             Task("plant_hb", 1.0, 500.0, self.plant.heartbeat, wall=True),
             Task("failsafe", PLANT_CHECK_HZ, 300.0, self._supervise, wall=True),
             Task("perf", 1.0, 1000.0, self._report, wall=True),
-        ) + ((Task("param_store", 1.0, 20000.0, self._store_params, wall=True),)
-             if self.param_store.path is not None else ())
+        ) + ((Task("storage", 1.0, 20000.0, self._store, wall=True),)
+             if self.param_store.path is not None or self.gcs.mission_file is not None else ())
         self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6,
                                     spin_max_s=self.params.get("LOOP_SPIN_MAX_US") * 1e-6, period_s=1.0 / rate)
         # task budgets are checked against the task's own CPU time: in lockstep the reply's sendto wakes the plant,
@@ -281,11 +293,16 @@ class Firmware:
         if self.perf.report(self.wall()) > 0:                     # overruns in the window just closed
             self.gcs.statustext(4, self.perf.overrun_text())     # MAV_SEVERITY_WARNING, that window's worst
 
-    def _store_params(self, dt_s: float) -> None:
-        """1 Hz: write the parameter store if a PARAM_SET changed it (one write for a burst of sets)."""
+    def _store(self, dt_s: float) -> None:
+        """1 Hz: write the parameter and mission stores if they changed (one write for a burst of changes)."""
         store = self.param_store
         if store.dirty and not store.flush() and store.write_errors == 1:   # the first failure is worth a word
             self._notify(3, store.last_error)                               # MAV_SEVERITY_ERROR
+        gcs = self.gcs
+        if gcs.mission_dirty:
+            had = gcs.mission_error
+            if not gcs.flush_mission() and not had:
+                self._notify(3, gcs.mission_error)
 
     def _first_state(self) -> None:
         """The first plant state: vehicle-paced tasks start from its time (the plant may not start at 0), and
@@ -373,6 +390,8 @@ class Firmware:
             pass
         if not self.param_store.flush():
             print(f"auv-firmware: error: {self.param_store.last_error}", file=sys.stderr)
+        if not self.gcs.flush_mission():
+            print(f"auv-firmware: error: {self.gcs.mission_error}", file=sys.stderr)
         try:
             self.gcs.statustext(5, f"firmware stopping ({self.stop_reason})")   # MAV_SEVERITY_NOTICE
         except OSError:
@@ -461,8 +480,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _reboot(argv: list[str] | None) -> None:
-    """Start again in this process (same PID, same arguments), like a board reset: the parameter store is read
-    again, the mission is gone, and ``--arm`` is not applied (``REBOOTED_ENV``)."""
+    """Start again in this process (same PID, same arguments), like a board reset: the parameter and mission
+    stores are read again (without them the values and the mission are gone), and ``--arm`` is not applied
+    (``REBOOTED_ENV``)."""
     args = sys.argv[1:] if argv is None else list(argv)
     os.environ[REBOOTED_ENV] = "1"
     sys.stdout.flush()

@@ -35,16 +35,16 @@ __all__ = ["ParamStore", "check_store_path"]
 _HEADER = "auv-firmware parameter store (values set at run time that differ from the start-up configuration)"
 
 
-def check_store_path(path: str) -> None:
-    """Refuse, with a ``ParamError`` naming it, a store path that cannot be written (before anything starts)."""
+def check_store_path(path: str, option: str = "--param-store", error: type[Exception] = ParamError) -> None:
+    """Refuse, with ``error`` naming it, a store path that cannot be written (before anything starts)."""
     p = Path(path)
     if p.is_dir():
-        raise ParamError(f"--param-store {path}: is a directory")
+        raise error(f"{option} {path}: is a directory")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise ParamError(f"--param-store {path}: directory {str(parent)!r} does not exist")
+        raise error(f"{option} {path}: directory {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise ParamError(f"--param-store {path}: not writable")
+        raise error(f"{option} {path}: not writable")
 
 
 class ParamStore:

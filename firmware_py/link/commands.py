@@ -262,8 +262,8 @@ class CommandHandler:
     def _preflight_storage(self, p, m):
         """MAV_CMD_PREFLIGHT_STORAGE, param1 (PREFLIGHT_STORAGE_PARAMETER_ACTION): 0 read the store, 1 write it,
         2 and 4 reset every parameter to its start-up value, 3 (sensor calibration) nothing to reset; unset or -1
-        no parameter action. param2 (missions) is ignored: missions are not kept across restarts. Pre-flight only,
-        as the command's definition says: refused while armed."""
+        no parameter action. param2 (missions) is ignored: ``--mission-store`` writes every accepted mission.
+        Pre-flight only, as the command's definition says: refused while armed."""
         link = self.link
         if not _set(p[0]) or p[0] == -1:
             return mavlink.MAV_RESULT_ACCEPTED, None

@@ -28,6 +28,7 @@ import select
 import socket
 import sys
 import time
+from pathlib import Path
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
@@ -39,7 +40,8 @@ from firmware_py.link.guided import GuidedHandler
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
-from firmware_py.mission.store import MissionStore
+from firmware_py.mission.mission_file import MissionFileError, load_mission, save_mission
+from firmware_py.mission.store import MissionItemError, MissionStore
 from firmware_py.param_store import ParamStore
 from firmware_py.params import ParamDef, ParamTable
 from firmware_py.topics import FAILSAFE_GCS
@@ -132,10 +134,12 @@ class GcsLink:
     param_store : ParamStore or None
         Persistent storage for MAV_CMD_PREFLIGHT_STORAGE; None: one without a file (reset works, read and
         write are refused).
+    mission_file : str or None
+        Keep the mission in this file across restarts (``load_stored_mission``, ``flush_mission``); None: not kept.
     """
 
     def __init__(self, url: str, core, params: ParamTable, health, perf, home_lat_deg: float, home_lon_deg: float,
-                 sysid: int = 1, param_store: ParamStore | None = None):
+                 sysid: int = 1, param_store: ParamStore | None = None, mission_file: str | None = None):
         if not 1 <= int(sysid) <= 255:
             raise LinkError(f"--gcs: system id {sysid} outside 1..255")
         self.url = url
@@ -151,6 +155,9 @@ class GcsLink:
         # MAV_CMD_PREFLIGHT_STORAGE works on this; without a file a reset still restores the start-up values
         self.param_store = param_store if param_store is not None else ParamStore(params)
         self.on_reboot = None          # callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)
+        self.mission_file = None if mission_file is None else Path(mission_file)
+        self.mission_dirty = False     # the mission changed since it was last written to mission_file
+        self.mission_error = ""        # the last error writing it
         self.stats = LinkStats()
         self.vehicle_time_us = 0
         self.wall_s = 0.0
@@ -487,3 +494,43 @@ class GcsLink:
         from firmware_py.core import Waypoint
         self.core.set_mission([Waypoint(x=it.north_m, y=it.east_m, z=it.depth_m, radius_m=it.radius_m,
                                         hold_s=it.hold_s) for it in items])
+        if self.mission_file is not None:
+            self.mission_dirty = True             # written by the process's 1 Hz storage task (flush_mission)
+
+    # --- the mission kept across restarts (--mission-store) ------------------------------------------------
+    def load_stored_mission(self) -> int:
+        """At start: the stored mission (if the file exists), validated like an upload about this home and these
+        limits, becomes the active one. Returns its waypoint count; ``MissionFileError`` (one line) otherwise."""
+        path = self.mission_file
+        if path is None or not path.exists():
+            return 0
+        rows = load_mission(path)
+        store = self.missions.store
+        store.limits = self.missions.limits()
+        items = [store.home]
+        for i, r in enumerate(rows, 1):
+            try:
+                items.append(store.decode(i, r["frame"], r["command"],
+                                          (r["param1"], r["param2"], r["param3"], r["param4"]),
+                                          r["x"], r["y"], r["z"], is_int=False, autocontinue=r["autocontinue"]))
+            except MissionItemError as e:
+                raise MissionFileError(f"{path}: waypoint {i}: {str(e).split(': ', 1)[-1]}") from None
+        try:
+            store.replace(items)
+        except MissionItemError as e:
+            raise MissionFileError(f"{path}: {e}") from None
+        self.mission_dirty = False
+        return len(rows)
+
+    def flush_mission(self) -> bool:
+        """Write the mission file if the mission changed; False when that failed (``mission_error`` says why)."""
+        if not self.mission_dirty or self.mission_file is None:
+            return True
+        try:
+            save_mission(self.mission_file, self.missions.store.waypoints)
+        except OSError as e:
+            self.mission_error = f"mission store {self.mission_file}: {e.strerror or e}"
+            return False
+        self.mission_dirty = False
+        self.mission_error = ""
+        return True

@@ -22,6 +22,9 @@ def cases(tmp_path):
     bad_gains.write_text("format_version = 99\n")
     bad_store = tmp_path / "store.toml"
     bad_store.write_text("[WP]\nKU = 99\n")
+    deep_mission = tmp_path / "mission.toml"
+    deep_mission.write_text("[[waypoint]]\nframe = 1\ncommand = 16\nparam1 = 0\nparam2 = 0\nparam3 = 0\n"
+                            "param4 = 0\nx = 10.0\ny = 0.0\nz = 9000.0\nautocontinue = 1\n")
     return [
         (["--rate", "abc"], "--rate"),
         (["--rate", "5000"], "LOOP_RATE"),
@@ -49,6 +52,8 @@ def cases(tmp_path):
         (["--param-store", str(bad_store)], "--param-store"),
         (["--param-store", str(tmp_path / "no" / "dir" / "s.toml")], "does not exist"),
         (["--param-store", str(tmp_path)], "is a directory"),
+        (["--mission-store", str(deep_mission)], "waypoint 1: depth 9000 m below the rated"),
+        (["--mission-store", str(tmp_path / "no" / "m.toml")], "--mission-store"),
         (["--bogus"], "--bogus"),
     ]
 

@@ -164,3 +164,32 @@ def test_reboot_starts_again_in_place_with_the_stored_parameters_and_shutdown_en
     finally:
         v.stop()
     assert "stopped (reboot)" in v.proc.output() and "stopped (shutdown)" in v.proc.output()
+
+
+def test_the_mission_store_keeps_the_mission_across_a_reboot_and_a_restart(spawn, tmp_path):
+    from gcs.missions import load_mission, table1_path
+    store = tmp_path / "mission.toml"
+    v = Vehicle(spawn, "--mission-store", str(store), "--home", "38.40,-9.30")
+    g = v.gcs
+    REBOOT = mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+    try:
+        home = g.get_home()
+        g.upload_mission(load_mission(table1_path()), home)
+        _home, sent = g.download_mission()
+        assert wait_until(lambda: store.exists() and store.read_text().count("[[waypoint]]") == 4, 5.0)
+        assert g.command(REBOOT, 1) == mavlink.MAV_RESULT_ACCEPTED
+        g.wait("SYSTEM_TIME", 20.0, "SYSTEM_TIME after the reboot", cond=lambda m: m.time_boot_ms < 2000)
+        _home, got = g.download_mission()
+        assert got.items == sent.items and len(got.items) == 4          # the same items, bit for bit
+        g.clear_mission()
+        assert wait_until(lambda: "[[waypoint]]" not in store.read_text(), 5.0)
+        g.upload_mission(load_mission(table1_path()), home)
+    finally:
+        v.stop()
+    assert store.read_text().count("[[waypoint]]") == 4       # the last upload, written at shutdown at the latest
+    v = Vehicle(spawn, "--mission-store", str(store), "--home", "38.40,-9.30")
+    try:
+        _home, got = v.gcs.download_mission()
+        assert got.items == sent.items
+    finally:
+        v.stop()
