@@ -130,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the autopilot's, 50)")
     p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
     p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
+    p.add_argument("--param-store", metavar="FILE",
+                   help="with --no-mission: the autopilot keeps the parameters set over MAVLink in FILE")
+    p.add_argument("--mission-store", metavar="FILE",
+                   help="with --no-mission: the autopilot keeps the uploaded mission in FILE")
     p.add_argument("--cpu", type=int, default=None, metavar="N",
                    help="pin plant and autopilot to CPU N (default: the idlest CPU at launch, when there are 2 or more)")
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
@@ -166,6 +170,10 @@ def _validate(a) -> None:
         a.speedup = 1.0 if a.no_mission else 0.0
     if not 1 <= a.gcs_port <= 65535:
         raise UsageError(f"--gcs-port: {a.gcs_port} is not a UDP port")
+    for opt in ("param_store", "mission_store"):
+        if getattr(a, opt) is not None and not a.no_mission:
+            raise UsageError(f"--{opt.replace('_', '-')}: only with --no-mission (flown missions start from the "
+                             f"configuration, so their results are reproducible)")
     a.mission_obj = None if a.no_mission else load_mission(a.mission or table1_path())
     if a.home:
         a.home_obj = _parse_home(a.home)
@@ -205,6 +213,11 @@ def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int |
         fw += ["--controller", run.controller]
     for p in (run.params if run else []) + a.param:
         fw += ["--param", p]
+    if run is None:
+        if a.param_store is not None:
+            fw += ["--param-store", a.param_store]
+        if a.mission_store is not None:
+            fw += ["--mission-store", a.mission_store]
     return sitl, fw
 
 

@@ -98,3 +98,14 @@ def test_an_output_directory_that_cannot_be_made_is_a_one_line_usage_error(tmp_p
     assert sim.main(["--out", str(blocker / "sub"), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"auv-sim: error: cannot create {blocker / 'sub'}: Not a directory"]
+
+
+def test_the_stores_reach_the_autopilot_only_without_a_mission(tmp_path, capsys):
+    _sitl, fw = _pace("--no-mission", "--param-store", "p.toml", "--mission-store", "m.toml")
+    assert _opt(fw, "--param-store") == "p.toml" and _opt(fw, "--mission-store") == "m.toml"
+    _sitl, fw = _pace("--no-mission")
+    assert "--param-store" not in fw and "--mission-store" not in fw
+    for opt in ("--param-store", "--mission-store"):
+        assert sim.main([opt, str(tmp_path / "x.toml"), "--out", str(tmp_path / "run")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"auv-sim: error: {opt}: only with --no-mission")
