@@ -33,7 +33,7 @@ from firmware_py.gains import Gains
 from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance
 from firmware_py.modes import Mode
 from firmware_py.params import PID_PARAM_MAP, ParamTable
-from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, ThrusterSetpoint, VehicleState,
+from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, ThrusterSetpoint, VehicleState,
                                 WrenchSetpoint)
 
 __all__ = ["AutopilotCore", "Mode", "Waypoint", "MAX_WAYPOINTS", "CONTROLLERS"]
@@ -68,6 +68,7 @@ class AutopilotCore:
         self.wrench = WrenchSetpoint()
         self.status = AllocatorStatus()
         self.out = ThrusterSetpoint()
+        self.pilot = PilotInput()
         self.guidance = Guidance()
         self.pid = PidController()
         self.lqr = LqrController(gains.lqr_lon, gains.lqr_lat)
@@ -135,6 +136,7 @@ class AutopilotCore:
         al.rev = p("THR_REV_MAX")
         al.beta = p("ALLOC_BETA")
         tau6_max, tau5_max, f_min, f_max = al.authority()
+        self._tau6_max, self._f_min, self._f_max = tau6_max, f_min, f_max      # MANUAL: full stick
         c = self.pid
         gp = self.gains.pid
         c.speed.kp, c.speed.ki, c.speed.kd = p("PID_SPD_KP"), p("PID_SPD_KI"), 0.0
@@ -266,6 +268,23 @@ class AutopilotCore:
         if not self.armed:
             self._stop()
 
+    def _manual(self) -> None:
+        """MANUAL: the sticks are the wrench (surge, heave, yaw at full authority at full stick), then allocation
+        (eq. 27, mixing, saturation); no stick, no thrust. The controllers stay reset."""
+        p = self.pilot
+        x, h, r = p.surge, p.heave, p.yaw
+        if x == 0.0 and h == 0.0 and r == 0.0:
+            self._stop()
+            return
+        if self._active:
+            self._stop()
+        w = self.wrench
+        w.tau1 = x * (self._f_max if x > 0.0 else -self._f_min)
+        w.tau3 = -h * (-self._f_min if h > 0.0 else self._f_max)          # up is -z (NED)
+        w.tau5 = 0.0
+        w.tau6 = r * self._tau6_max
+        self.alloc.allocate(w, self.status, self.out)
+
     def _stop(self) -> None:
         Allocator.zero(self.status, self.out)
         w = self.wrench
@@ -280,8 +299,12 @@ class AutopilotCore:
         """One control step for ``core.state`` (allocation-free). dt_s: time since the last step, s."""
         st = self.state
         self.out.time_us = st.time_us
-        if not self.armed or self.mode == Mode.MANUAL or not st.valid:
+        mode = self.mode
+        if not self.armed or not st.valid:
             self._stop()
+            return
+        if mode == Mode.MANUAL:
+            self._manual()
             return
         # NaN guard: a non-finite state or dt never reaches the thrusters
         s = (st.x + st.y + st.z + st.phi + st.theta + st.psi + st.u + st.v + st.w + st.p + st.q + st.r
@@ -294,7 +317,19 @@ class AutopilotCore:
         if dt_s < 0.0:                 # time went backwards: start the controllers afresh
             self._stop()
             return
-        self.guidance.update(st, self.setpoint, dt_s)
+        pilot = self.pilot
+        g = self.guidance
+        if mode == Mode.STABILIZE or mode == Mode.ALT_HOLD:
+            # the sticks move the held heading and depth and ask for a speed (ArduSub's pilot modes)
+            if pilot.yaw != 0.0:
+                psi = g.psi_hold + pilot.yaw * pilot.yaw_rate_rad_s * dt_s
+                g.psi_hold = psi - 2.0 * math.pi * math.floor((psi + math.pi) / (2.0 * math.pi))
+            if pilot.heave != 0.0 and mode == Mode.ALT_HOLD:
+                z = g.tz - pilot.heave * pilot.climb_m_s * dt_s
+                g.tz = z if z > 0.0 else 0.0
+        g.update(st, self.setpoint, dt_s)
+        if mode == Mode.STABILIZE or mode == Mode.ALT_HOLD:
+            self.setpoint.u_d = pilot.surge * g.k_u                     # eq. (4)'s k_u is the full-stick speed
         ctl = self._ctl
         w = self.wrench
         ctl.update(st, self.setpoint, w)

@@ -5,6 +5,7 @@
 - ``WrenchSetpoint``    control -> allocation             (written by the active controller)
 - ``AllocatorStatus``   allocation -> control anti-windup (written by allocation)
 - ``ThrusterSetpoint``  saturation -> hal                 (written by allocation; the only source of thrusts)
+- ``PilotInput``        ground-station link -> core       (MANUAL_CONTROL sticks, neutral when stale)
 - ``Health``            links -> ground-station link      (plant and ground-station link state, failsafe bits)
 
 Each topic has exactly one writer; readers never mutate it. Scalars are plain floats so that the
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["VehicleState", "GuidanceSetpoint", "WrenchSetpoint", "AllocatorStatus", "ThrusterSetpoint",
-           "Health", "N_THRUSTERS", "FAILSAFE_NONE", "FAILSAFE_PLANT", "FAILSAFE_GCS", "FAILSAFE_FAULT"]
+           "PilotInput", "Health", "N_THRUSTERS", "FAILSAFE_NONE", "FAILSAFE_PLANT", "FAILSAFE_GCS", "FAILSAFE_FAULT"]
 
 N_THRUSTERS = 4  # 0 port, 1 starboard (horizontal, +x); 2 fore, 3 aft (vertical, +z down)
 
@@ -55,6 +56,21 @@ class GuidanceSetpoint:
     station_keeping: bool = False   # at the final waypoint (eq. 7)
     speed_active: bool = False      # False: speed loop off (inside the station-keeping neighbourhood, idle)
     complete: bool = False          # last waypoint accepted
+
+
+@dataclass(slots=True)
+class PilotInput:
+    """The pilot's sticks (MANUAL_CONTROL), normalized to [-1, 1]; all zero (neutral) when there is no pilot.
+
+    The link writes it; the core reads it in MANUAL (the sticks are the wrench), STABILIZE and ALT_HOLD (the sticks
+    move the references at ``yaw_rate_rad_s`` and ``climb_m_s``, surge is a speed demand). Rates are the link's
+    parameters (PILOT_YAW_RATE, PILOT_CLIMB), so the core needs none of its own.
+    """
+    surge: float = 0.0        # forward +
+    heave: float = 0.0        # up + (ArduSub throttle above its 500 centre)
+    yaw: float = 0.0          # to starboard +
+    yaw_rate_rad_s: float = 0.0   # full yaw stick, rad/s
+    climb_m_s: float = 0.0        # full heave stick, m/s
 
 
 @dataclass(slots=True)

@@ -37,6 +37,7 @@ from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
 from firmware_py.link.ftp import nak_payload
 from firmware_py.link.guided import GuidedHandler
+from firmware_py.link.pilot import PILOT_PARAMS, PilotHandler
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
@@ -84,8 +85,8 @@ _SWVER = (0 << 24) | (1 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV   
 
 
 def declare_link_params(params: ParamTable) -> None:
-    """Declare the link's parameters (FS_GCS_*, MIS_*, GCS_*) unless they are declared already."""
-    missing = [d for d in LINK_PARAMS if d.name not in params]
+    """Declare the link's parameters (FS_GCS_*, MIS_*, GCS_*, PILOT_*) unless they are declared already."""
+    missing = [d for d in LINK_PARAMS + PILOT_PARAMS if d.name not in params]
     if missing:
         params.declare(missing)
 
@@ -190,6 +191,7 @@ class GcsLink:
         self.param_protocol = ParamProtocol(self)
         self.telemetry = Telemetry(self)
         self.guided = GuidedHandler(self)
+        self.pilot = PilotHandler(self)
         pp, cmd, mp = self.param_protocol, self.commands, self.missions
         self._dispatch = {
             "HEARTBEAT": self._on_heartbeat,
@@ -203,6 +205,7 @@ class GcsLink:
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
             "SET_POSITION_TARGET_LOCAL_NED": self.guided.handle_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self.guided.handle_global,
+            "MANUAL_CONTROL": self.pilot.handle,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
 
@@ -340,6 +343,7 @@ class GcsLink:
         if self.missions.upload is not None:
             self.missions.update(wall_s)
         self._check_gcs(wall_s)
+        self.pilot.update(wall_s)
         self.missions.poll_events()
         self.param_protocol.update()
         self.telemetry.update(vehicle_time_us, wall_s)

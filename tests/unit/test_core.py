@@ -222,3 +222,67 @@ def test_set_gains_updates_lqr_and_pid_params():
     core.set_gains(g)
     assert np.allclose(core.lqr.k_lon, g.lqr_lon) and core.params.get("PID_DEP_KP") == 33.0
     assert core.pid.depth.kp == 33.0
+
+
+def _sticks(core, surge=0.0, heave=0.0, yaw=0.0, yaw_rate_rad_s=math.radians(30.0), climb_m_s=0.5):
+    p = core.pilot
+    p.surge, p.heave, p.yaw, p.yaw_rate_rad_s, p.climb_m_s = surge, heave, yaw, yaw_rate_rad_s, climb_m_s
+
+
+def test_manual_sticks_are_the_wrench_at_full_authority():
+    core = make_core()
+    core.arm(True)
+    assert core.set_mode(Mode.MANUAL)
+    core.step(0.02)
+    assert not core.out.thrust_n.any()                       # no pilot: idle
+    _sticks(core, surge=1.0)
+    core.step(0.02)
+    t = core.out.thrust_n
+    assert t[0] == t[1] == 120.0 and t[2] == t[3] == 0.0     # full forward: both horizontal at +120 N
+    _sticks(core, surge=-1.0)
+    core.step(0.02)
+    assert core.out.thrust_n[0] == core.out.thrust_n[1] == -85.0
+    _sticks(core, heave=1.0)                                 # up: the vertical pair reversed (+z is down)
+    core.step(0.02)
+    t = core.out.thrust_n
+    assert t[2] == t[3] == -85.0 and t[0] == t[1] == 0.0 and core.wrench.tau3 < 0.0
+    _sticks(core, yaw=0.5)                                   # to starboard: port ahead, starboard astern
+    core.step(0.02)
+    t = core.out.thrust_n
+    assert t[0] > 0.0 > t[1] and core.wrench.tau6 > 0.0 and core.wrench.tau1 == 0.0
+    _sticks(core)
+    core.step(0.02)
+    assert not core.out.thrust_n.any()                       # sticks back to neutral: zero thrust
+    _sticks(core, surge=1.0)
+    core.arm(False)
+    core.step(0.02)
+    assert not core.out.thrust_n.any()                       # disarmed: no stick moves it
+
+
+def test_stabilize_and_alt_hold_sticks_move_the_references():
+    core = make_core()
+    core.arm(True)
+    core.state.z, core.state.psi = 5.0, 0.0
+    assert core.set_mode(Mode.ALT_HOLD)
+    _sticks(core, surge=0.5, heave=1.0, yaw=-1.0)
+    for _ in range(50):                                      # 1 s
+        core.step(0.02)
+    g = core.guidance
+    assert g.psi_hold == pytest.approx(-math.radians(30.0))  # full port stick: 30 deg/s for 1 s
+    assert g.tz == pytest.approx(4.5)                        # full up stick: 0.5 m/s for 1 s
+    assert core.setpoint.u_d == pytest.approx(0.5 * 0.8)     # half stick: half of WP_KU
+    assert core.setpoint.z_r == pytest.approx(4.5) and core.setpoint.psi_r == pytest.approx(g.psi_hold)
+    for _ in range(500):                                     # 10 s more up: stops at the surface
+        core.step(0.02)
+    assert g.tz == 0.0
+    assert -math.pi <= g.psi_hold <= math.pi                 # wrapped
+    assert core.set_mode(Mode.STABILIZE)
+    _sticks(core, yaw=1.0, heave=1.0)
+    psi0 = g.psi_hold
+    core.step(0.02)
+    assert g.psi_hold == pytest.approx(psi0 + math.radians(30.0) * 0.02)
+    assert core.setpoint.z_r == core.state.z                 # STABILIZE has no depth loop: heave stick unused
+    assert core.set_mode(Mode.POSHOLD)
+    _sticks(core, surge=1.0, yaw=1.0)
+    core.step(0.02)
+    assert core.setpoint.u_d == 0.0                          # the other modes ignore the sticks

@@ -64,7 +64,9 @@ def test_step_allocates_nothing_and_runs_no_gc(controller):
 
 
 OTHER_MODES = [("STABILIZE", Mode.STABILIZE), ("ALT_HOLD", Mode.ALT_HOLD), ("GUIDED", Mode.GUIDED),
-               ("SURFACE", Mode.SURFACE), ("POSHOLD", Mode.POSHOLD), ("MANUAL", Mode.MANUAL), ("DISARMED", None)]
+               ("SURFACE", Mode.SURFACE), ("POSHOLD", Mode.POSHOLD), ("MANUAL", Mode.MANUAL), ("DISARMED", None),
+               ("MANUAL_STICKS", Mode.MANUAL), ("STABILIZE_STICKS", Mode.STABILIZE),
+               ("ALT_HOLD_STICKS", Mode.ALT_HOLD)]
 
 
 @pytest.mark.parametrize("controller", ["pid", "lqr"])
@@ -82,10 +84,13 @@ def test_every_other_mode_allocates_nothing(controller, name, mode):
         if mode == Mode.GUIDED:
             assert core.set_guided_target(40.0, -20.0, 5.0)
         assert core.set_mode(mode) and core.mode == mode
+    if name.endswith("_STICKS"):                         # a pilot on the sticks (MANUAL_CONTROL)
+        pi = core.pilot
+        pi.surge, pi.heave, pi.yaw, pi.yaw_rate_rad_s, pi.climb_m_s = 0.6, -0.3, 0.4, 0.5, 0.5
     extra, gc_runs = traced_bytes(core.step, core.state, rows, warmup=WARMUP)
     assert extra - harness == 0, f"{name}: {extra - harness} bytes allocated over {len(rows) - WARMUP} steps"
     assert gc_runs == 0
-    if mode in (Mode.MANUAL, None):
+    if name in ("MANUAL", "DISARMED"):
         assert not core.out.thrust_n.any()               # idle / disarmed: exactly zero thrust
     else:
         assert core.out.thrust_n.any()                   # the mode's loops did run
