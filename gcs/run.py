@@ -98,9 +98,10 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
     ``timeout_s`` is in vehicle time from the start (default: the path length flown at an average 0.2 m/s, at
     least 120 s, plus the station keeping). ``check()`` is called between messages and may return a failure
     reason (str) to abort. ``link_timeout_s`` is wall time without any message from the vehicle.
-    ``position_rate_hz``: LOCAL_POSITION_NED is asked for at this rate (SET_MESSAGE_INTERVAL) so that the log
-    holds the position of every control tick; 0 (default) means the vehicle's loop rate (param LOOP_RATE),
-    None leaves the vehicle's default.
+    ``position_rate_hz``: LOCAL_POSITION_NED and ACTUATOR_OUTPUT_STATUS are asked for at this rate
+    (SET_MESSAGE_INTERVAL) so that the log holds the position and the thrusts of every control tick (the thrust
+    extremes are then the flight's own, not those of a 10 Hz sample); 0 (default) means the vehicle's loop rate
+    (param LOOP_RATE), None leaves the vehicle's defaults.
     """
     progress = progress or Progress(quiet=True)
     n = len(mission.items)
@@ -113,7 +114,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
             wire = mission.to_local(home)
         points = mission.local_points(home)
         if position_rate_hz is not None:
-            _stream_positions(client, position_rate_hz)
+            _stream_every_tick(client, position_rate_hz)
         client.upload_mission(wire, home)
         progress.event(f"uploaded {n} waypoints ({'MAV_FRAME_LOCAL_NED' if local else 'global'}) about home "
                        f"{home.lat_deg:.6f},{home.lon_deg:.6f}")
@@ -245,14 +246,14 @@ class _Tracker:
             self.progress.update(t_s - res.start_s, self.current, n, dist, msg.z, speed, self.thrusts, phase, frac)
 
 
-def _stream_positions(client: VehicleClient, rate_hz: float) -> None:
+def _stream_every_tick(client: VehicleClient, rate_hz: float) -> None:
     if rate_hz <= 0.0:
         try:
             rate_hz, _t = client.param_get("LOOP_RATE", timeout_s=1.5)
         except LinkError:
             rate_hz = 50.0
-    client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                   1e6 / rate_hz, check=False)
+    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS):
+        client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, check=False)
 
 
 def _planar(a, b) -> float:
