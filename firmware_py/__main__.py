@@ -475,7 +475,11 @@ def main(argv: list[str] | None = None) -> int:
           f"dup {fw.health.plant_dup}, bad {fw.health.plant_bad}, timeouts {fw.health.plant_timeouts}",
           file=sys.stderr, flush=True)
     if fw.reboot:
-        _reboot(argv)
+        try:
+            _reboot(argv)                   # does not return
+        except OSError as e:
+            print(f"auv-firmware: error: reboot: cannot start again: {e.strerror or e}", file=sys.stderr)
+            return 1
     return 0
 
 
