@@ -70,9 +70,11 @@ def test_bad_or_ignored_targets_change_nothing_and_say_why_once_a_second(bench):
     _local(bench, 0.0, 0.0, 0.0, mask=0b111)                                  # velocity only: not supported
     _local(bench, 0.0, 0.0, 0.0, frame=mavlink.MAV_FRAME_BODY_FRD)            # frame 12
     _local(bench, 7.0, 7.0, 7.0, target=9)                                    # another vehicle's
+    _local(bench, NAN, 1.0, 1.0)                                              # not finite
+    _local(bench, 1.0, float("inf"), 1.0, frame=mavlink.MAV_FRAME_LOCAL_OFFSET_NED)
     assert _hold_point(bench) == (1.0, 2.0, 3.0)
     g = bench.link.guided
-    assert (g.refused, g.accepted) == (4, 0)
+    assert (g.refused, g.accepted) == (6, 0)
     texts = [m for m in bench.take() if m.get_type() == "STATUSTEXT"]
     assert texts == []                                                        # said once in that second
     bench.step(60)                                                            # 1.2 s later: said again
@@ -128,6 +130,8 @@ def test_do_reposition_changes_mode_when_asked_and_keeps_unset_parts(bench):
     n, e, d = _hold_point(bench)
     assert n == pytest.approx(1.0, abs=0.02) and e == pytest.approx(1.0, abs=0.02) and d == 9.0
     assert bench.command(c, -1, 0, 0, NAN, lat2, lon2, 3.0).result == mavlink.MAV_RESULT_DENIED   # above surface
+    assert bench.command(c, -1, 0, 0, NAN, float("inf"), lon2, -3.0).result == mavlink.MAV_RESULT_DENIED
+    assert bench.command(c, -1, 0.5, 0, NAN, lat2, lon2, -3.0).result == mavlink.MAV_RESULT_DENIED   # bad flags
     assert _hold_point(bench)[2] == 9.0
 
 
