@@ -30,7 +30,7 @@ from firmware_py.allocation.allocator import Allocator
 from firmware_py.control.lqr import LqrController
 from firmware_py.control.pid import PidController
 from firmware_py.gains import Gains
-from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance
+from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance, wrap_pi
 from firmware_py.modes import Mode
 from firmware_py.params import PID_PARAM_MAP, ParamTable
 from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, ThrusterSetpoint, VehicleState,
@@ -319,16 +319,16 @@ class AutopilotCore:
             return
         pilot = self.pilot
         g = self.guidance
-        if mode == Mode.STABILIZE or mode == Mode.ALT_HOLD:
+        piloted = mode == Mode.STABILIZE or mode == Mode.ALT_HOLD
+        if piloted:
             # the sticks move the held heading and depth and ask for a speed (ArduSub's pilot modes)
             if pilot.yaw != 0.0:
-                psi = g.psi_hold + pilot.yaw * pilot.yaw_rate_rad_s * dt_s
-                g.psi_hold = psi - 2.0 * math.pi * math.floor((psi + math.pi) / (2.0 * math.pi))
+                g.psi_hold = wrap_pi(g.psi_hold + pilot.yaw * pilot.yaw_rate_rad_s * dt_s)
             if pilot.heave != 0.0 and mode == Mode.ALT_HOLD:
                 z = g.tz - pilot.heave * pilot.climb_m_s * dt_s
                 g.tz = z if z > 0.0 else 0.0
         g.update(st, self.setpoint, dt_s)
-        if mode == Mode.STABILIZE or mode == Mode.ALT_HOLD:
+        if piloted:
             self.setpoint.u_d = pilot.surge * g.k_u                     # eq. (4)'s k_u is the full-stick speed
         ctl = self._ctl
         w = self.wrench
