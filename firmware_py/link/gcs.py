@@ -516,9 +516,10 @@ class GcsLink:
             try:
                 items.append(store.decode(i, r["frame"], r["command"],
                                           (r["param1"], r["param2"], r["param3"], r["param4"]),
-                                          r["x"], r["y"], r["z"], is_int=False, autocontinue=r["autocontinue"]))
+                                          r["x"], r["y"], r["z"], is_int=False, autocontinue=r["autocontinue"],
+                                          label=f"waypoint {i}"))
             except MissionItemError as e:
-                raise MissionFileError(f"{path}: waypoint {i}: {str(e).split(': ', 1)[-1]}") from None
+                raise MissionFileError(f"{path}: {e}") from None
         try:
             store.replace(items)
         except MissionItemError as e:

@@ -120,7 +120,7 @@ class GuidedHandler:
                 self._set(*self._decode(m.frame, m.x, m.y, m.z, m.get_type() == "MISSION_ITEM_INT"))
             except MissionItemError as e:
                 result = e.result
-                self._say(wall_s, f"Guided goto refused: {_why(e)}", force=True)
+                self._say(wall_s, f"Guided goto refused: {e}", force=True)
                 self.refused += 1
         link.guarded_send(link.mav.mission_ack_send, sysid, compid, result, mavlink.MAV_MISSION_TYPE_MISSION)
 
@@ -154,7 +154,7 @@ class GuidedHandler:
             n, e, d = self._decode(frame, lat * 1e7, lon * 1e7, alt, True)
         except MissionItemError as err:
             self.refused += 1
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: {_why(err)}")
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: {err}")
             return mavlink.MAV_RESULT_DENIED, None
         if link.core.mode != Mode.GUIDED:
             result = link.commands.set_mode(Mode.GUIDED, "GUIDED")
@@ -190,14 +190,15 @@ class GuidedHandler:
         try:
             self._set(*self._decode(frame, x, y, z, is_int))
         except MissionItemError as err:
-            self._refuse(wall_s, _why(err))
+            self._refuse(wall_s, err)
 
     def _decode(self, frame: int, x, y, z, is_int: bool) -> tuple[float, float, float]:
         """(north, east, depth) of a point, validated like a mission waypoint (the store's decode)."""
         missions = self.link.missions
         store = missions.store
         store.limits = missions.limits()
-        it = store.decode(1, frame, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), x, y, z, is_int=is_int)
+        it = store.decode(1, frame, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), x, y, z, is_int=is_int,
+                          label="")             # a target is not a mission item: the reason alone
         return it.north_m, it.east_m, it.depth_m
 
     def _set(self, n: float, e: float, d: float) -> None:
@@ -221,9 +222,3 @@ class GuidedHandler:
         if force or wall_s >= self._text_due:
             self._text_due = wall_s + _TEXT_EVERY_S
             self.link.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-
-
-def _why(e: MissionItemError) -> str:
-    """The store's reason without its "item N: " prefix (a target is not a mission item)."""
-    text = str(e)
-    return text.split(": ", 1)[1] if text.startswith("item ") and ": " in text else text

@@ -185,7 +185,7 @@ class MissionProtocol:
         try:
             item = self.store.decode(m.seq + 1 - self._home_on_wire(), m.frame, m.command,
                                      (m.param1, m.param2, m.param3, m.param4), m.x, m.y, m.z, is_int=is_int,
-                                     autocontinue=m.autocontinue, wire_seq=m.seq)
+                                     autocontinue=m.autocontinue, label=f"item {m.seq}")
         except MissionItemError as e:
             self._fail(up, e.result, str(e))
             return

@@ -186,7 +186,7 @@ class MissionStore:
 
     # --- decoding and validation --------------------------------------------------------------------------
     def decode(self, seq: int, frame: int, command: int, params: Sequence[float], x: float, y: float, z: float,
-               is_int: bool, autocontinue: int = 1, wire_seq: int | None = None) -> MissionItem:
+               is_int: bool, autocontinue: int = 1, label: str | None = None) -> MissionItem:
         """Validate one received item and convert it to local NED.
 
         Parameters
@@ -201,9 +201,10 @@ class MissionStore:
         z : float
             Altitude (global frames, m, up) or down (LOCAL_NED, m).
 
-        wire_seq : int, optional
-            The item's number on the wire, for the error messages (default ``seq``; a generic autopilot's
-            ground station numbers the waypoints from 0).
+        label : str, optional
+            What the error messages call the item (default ``item <seq>``; the link passes the item's number on
+            the wire, which a generic autopilot's ground station counts from 0); "" for no name at all (a GUIDED
+            target, which is not a mission item).
 
         Returns
         -------
@@ -215,34 +216,35 @@ class MissionStore:
             With the MAV_MISSION_RESULT that refuses the item.
         """
         p1, p2, p3, p4 = (float(p) for p in params)
-        label = seq if wire_seq is None else wire_seq
+        label = f"item {seq}" if label is None else label
+        pre = f"{label}: " if label else ""              # the error messages' prefix
         if seq == 0:
             # ArduPilot-style ground stations send home as item 0; the vehicle's home is its own (--home)
             return self.home
         if command != MAV_CMD_NAV_WAYPOINT:
-            raise MissionItemError(MAV_MISSION_UNSUPPORTED, f"item {label}: command {command} not supported")
+            raise MissionItemError(MAV_MISSION_UNSUPPORTED, f"{pre}command {command} not supported")
         if frame not in SUPPORTED_FRAMES:
-            raise MissionItemError(MAV_MISSION_UNSUPPORTED_FRAME, f"item {label}: frame {frame} not supported")
+            raise MissionItemError(MAV_MISSION_UNSUPPORTED_FRAME, f"{pre}frame {frame} not supported")
         lim = self.limits
-        _check_param(p1, 0.0, lim.max_hold_s, MAV_MISSION_INVALID_PARAM1, f"item {label}: hold time")
-        _check_param(p2, 0.0, lim.max_radius_m, MAV_MISSION_INVALID_PARAM2, f"item {label}: acceptance radius")
+        _check_param(p1, 0.0, lim.max_hold_s, MAV_MISSION_INVALID_PARAM1, f"{pre}hold time")
+        _check_param(p2, 0.0, lim.max_radius_m, MAV_MISSION_INVALID_PARAM2, f"{pre}acceptance radius")
         if math.isinf(p3):
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM3, f"item {label}: pass radius is infinite")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM3, f"{pre}pass radius is infinite")
         if math.isinf(p4):
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM4, f"item {label}: yaw is infinite")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM4, f"{pre}yaw is infinite")
         x, y, z = float(x), float(y), float(z)
         if not math.isfinite(x):
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X, f"item {label}: x is not finite")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X, f"{pre}x is not finite")
         if not math.isfinite(y):
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM6_Y, f"item {label}: y is not finite")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM6_Y, f"{pre}y is not finite")
         if not math.isfinite(z):
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM7, f"item {label}: z is not finite")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM7, f"{pre}z is not finite")
         if frame in GLOBAL_FRAMES:
             lat, lon = (x / _INT_SCALE_GLOBAL, y / _INT_SCALE_GLOBAL) if is_int else (x, y)
             if not -90.0 <= lat <= 90.0:
-                raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X, f"item {label}: latitude {lat:g} out of range")
+                raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X, f"{pre}latitude {lat:g} out of range")
             if not -180.0 <= lon <= 180.0:
-                raise MissionItemError(MAV_MISSION_INVALID_PARAM6_Y, f"item {label}: longitude {lon:g} out of range")
+                raise MissionItemError(MAV_MISSION_INVALID_PARAM6_Y, f"{pre}longitude {lon:g} out of range")
             north, east = geo.ned_from_global(lat, lon, self.home_lat_deg, self.home_lon_deg)
             depth = -z               # AMSL and relative-to-home altitudes agree: home is at the surface, AMSL 0
             xs, ys = lat, lon
@@ -253,12 +255,12 @@ class MissionStore:
         dist = math.hypot(north, east)
         if dist > lim.max_dist_m:
             raise MissionItemError(MAV_MISSION_INVALID_PARAM5_X,
-                                   f"item {label}: {dist:.0f} m from home, beyond {lim.max_dist_m:.0f} m")
+                                   f"{pre}{dist:.0f} m from home, beyond {lim.max_dist_m:.0f} m")
         if depth < 0.0:
-            raise MissionItemError(MAV_MISSION_INVALID_PARAM7, f"item {label}: {-depth:g} m above the surface")
+            raise MissionItemError(MAV_MISSION_INVALID_PARAM7, f"{pre}{-depth:g} m above the surface")
         if depth > lim.max_depth_m:
             raise MissionItemError(MAV_MISSION_INVALID_PARAM7,
-                                   f"item {label}: depth {depth:g} m below the rated {lim.max_depth_m:g} m")
+                                   f"{pre}depth {depth:g} m below the rated {lim.max_depth_m:g} m")
         if depth == 0.0:
             depth = 0.0              # -0.0 from "-altitude 0" prints oddly; the surface is +0
         return MissionItem(seq=seq, frame=frame, command=command, param1=p1, param2=p2, param3=p3, param4=p4,
