@@ -27,8 +27,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py import geo
-from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
-                                       FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, MAV_CMD_NAV_WAYPOINT,
+from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_LOCAL_NED, GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT,
                                        MissionItemError)
 from firmware_py.modes import Mode
 
@@ -43,7 +42,6 @@ _ALL_POS_IGNORED = 7                    # POSITION_TARGET_TYPEMASK_X/Y/Z_IGNORE:
 # POSITION_TARGET_LOCAL_NED's type_mask: velocity, acceleration, yaw and yaw rate ignored
 _FEEDBACK_MASK = 8 | 16 | 32 | 64 | 128 | 256 | 1024 | 2048
 _TEXT_EVERY_S = 1.0
-_INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 
 class GuidedHandler:
@@ -91,16 +89,16 @@ class GuidedHandler:
         if not self._takes(m, wall_s):
             return
         mask = m.type_mask
-        frame = _INT_FRAME.get(m.coordinate_frame, m.coordinate_frame)
-        if frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT):
-            self._refuse(wall_s, f"frame {m.coordinate_frame} not supported (GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT)")
+        frame = m.coordinate_frame
+        if frame not in GLOBAL_FRAMES:
+            self._refuse(wall_s, f"frame {frame} not supported (GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT)")
             return
         n0, e0, d0 = self._target()
         lat0, lon0 = geo.global_from_ned(n0, e0, self.link.home_lat_deg, self.link.home_lon_deg)
         lat = lat0 if mask & 1 else m.lat_int * 1e-7
         lon = lon0 if mask & 2 else m.lon_int * 1e-7
         alt = -d0 if mask & 4 else float(m.alt)
-        self._apply_item(frame, lat * 1e7, lon * 1e7, alt, True, wall_s)
+        self._apply_item(frame, lat, lon, alt, False, wall_s)
 
     def goto_item(self, m, wall_s: float) -> None:
         """MISSION_ITEM(_INT) with current = 2: go there in GUIDED; MISSION_ACK ACCEPTED, or ERROR with a reason."""
@@ -136,9 +134,8 @@ class GuidedHandler:
             return mavlink.MAV_RESULT_DENIED, None
         is_int = m.get_type() == "COMMAND_INT"
         frame = m.frame if is_int else FRAME_GLOBAL
-        frame = _INT_FRAME.get(frame, frame)
-        if frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT):
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: frame {m.frame} not supported")
+        if frame not in GLOBAL_FRAMES:
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: frame {frame} not supported")
             return mavlink.MAV_RESULT_DENIED, None
         n0, e0, d0 = self._target()
         lat0, lon0 = geo.global_from_ned(n0, e0, link.home_lat_deg, link.home_lon_deg)
@@ -151,7 +148,7 @@ class GuidedHandler:
         if alt != alt:
             alt = -d0
         try:
-            n, e, d = self._decode(frame, lat * 1e7, lon * 1e7, alt, True)
+            n, e, d = self._decode(frame, lat, lon, alt, False)
         except MissionItemError as err:
             self.refused += 1
             link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: {err}")
@@ -203,8 +200,7 @@ class GuidedHandler:
 
     def _set(self, n: float, e: float, d: float) -> None:
         """The core's GUIDED target (applied at once in GUIDED), then POSITION_TARGET_LOCAL_NED as feedback."""
-        if not self.link.core.set_guided_target(n, e, d):
-            raise MissionItemError(mavlink.MAV_MISSION_ERROR, "target not finite")
+        self.link.core.set_guided_target(n, e, d)       # finite: _decode has checked it
         self.accepted += 1
         self.link.guarded_send(self._send_feedback, self.link.core.guided_target)
 
