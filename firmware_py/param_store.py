@@ -29,22 +29,24 @@ from pathlib import Path
 from typing import Iterable
 
 from firmware_py.params import ParamError, ParamTable
+from firmware_py.tomlfile import write_atomic
 
 __all__ = ["ParamStore", "check_store_path"]
 
 _HEADER = "auv-firmware parameter store (values set at run time that differ from the start-up configuration)"
 
 
-def check_store_path(path: str, option: str = "--param-store", error: type[Exception] = ParamError) -> None:
-    """Refuse, with ``error`` naming it, a store path that cannot be written (before anything starts)."""
+def check_store_path(path: str, option: str = "--param-store") -> None:
+    """Refuse, with a ``ParamError`` naming ``option`` and the path, a store path that cannot be written (before
+    anything starts)."""
     p = Path(path)
     if p.is_dir():
-        raise error(f"{option} {path}: is a directory")
+        raise ParamError(f"{option} {path}: is a directory")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise error(f"{option} {path}: directory {str(parent)!r} does not exist")
+        raise ParamError(f"{option} {path}: directory {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise error(f"{option} {path}: not writable")
+        raise ParamError(f"{option} {path}: not writable")
 
 
 class ParamStore:
@@ -161,12 +163,7 @@ class ParamStore:
             raise ParamError(f"--param-store {e}") from None
 
     def _write(self) -> None:
-        path = self.path
-        tmp = path.with_name(f".{path.name}.tmp")
-        text = self.table.toml_text(self._stored, _HEADER)
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        write_atomic(self.path, self.table.toml_text(self._stored, _HEADER))
         self.dirty = False
         self.writes += 1
         self.last_error = ""

@@ -12,12 +12,10 @@ Home is not stored: it is the vehicle's own (``--home``).
 """
 from __future__ import annotations
 
-import math
-import os
 from pathlib import Path
 from typing import Sequence
 
-from firmware_py.tomlfile import read_toml
+from firmware_py.tomlfile import read_toml, write_atomic
 
 __all__ = ["MissionFileError", "save_mission", "load_mission", "FIELDS"]
 
@@ -30,16 +28,6 @@ class MissionFileError(ValueError):
     """A mission store that cannot be read; the message is one line naming the file, waypoint and field."""
 
 
-def _num(v: float) -> str:
-    if isinstance(v, int):
-        return str(v)
-    if math.isnan(v):
-        return "nan"
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return repr(float(v))
-
-
 def save_mission(path, items: Sequence) -> None:
     """Write the waypoints ``items`` (objects with the ``FIELDS`` attributes) atomically."""
     path = Path(path)
@@ -48,12 +36,9 @@ def save_mission(path, items: Sequence) -> None:
         out.append("[[waypoint]]")
         for f in FIELDS:
             v = getattr(it, f)
-            out.append(f"{f} = {int(v) if f in _INTS else _num(float(v))}")
+            out.append(f"{f} = {int(v) if f in _INTS else repr(float(v))}")     # repr: nan, inf are TOML too
         out.append("")
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(out) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, "\n".join(out) + "\n")
 
 
 def load_mission(path) -> list[dict]:
