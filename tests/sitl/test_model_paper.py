@@ -184,9 +184,40 @@ def test_linear_models_are_stable_and_added_mass_is_physical(lin, auv):
     assert np.all(eig.real < 0.0), eig
 
 
+def _half_digit(row: dict) -> float:
+    """Half a unit of the last digit the paper prints for this row (docs/model.md, section 4)."""
+    if row["rule"] == "dec4":
+        return 0.5e-4
+    if row["printed"] == 0.0:
+        return 1e-9
+    return 0.5 * 10.0 ** (np.floor(np.log10(abs(row["printed"]))) - 3)
+
+
 def test_identify_rederives_the_packaged_vehicle_file(auv):
+    """Judged by what the paper fixes, not by the digits one optimizer version reaches (docs/model.md).
+
+    The re-derived set must reproduce every printed number; its linearization must agree with the packaged
+    file's within half a unit of the last digit each number is printed to; each parameter within 0.1 % of
+    the file. The paper carries 4 digits, and the depth minimax has a flat direction: between scipy 1.16
+    and 1.17 Z_uq moved by 4.6e-4 relative and A[q,theta] by 0.32 of a half-digit, every printed number
+    unchanged.
+    """
     from sitl import identify
     params, report = identify.derive()
+    derived = identify.check(params)
+    assert all(r["ok"] for r in derived), [r for r in derived if not r["ok"]]
+    packaged = identify.check(auv.params)
+    assert [(r["eq"], r["item"]) for r in derived] == [(r["eq"], r["item"]) for r in packaged]
+    for d, p in zip(derived, packaged):
+        assert abs(d["model"] - p["model"]) <= _half_digit(p), (d["eq"], d["item"], d["model"], p["model"])
     for name, v in params.items():
-        assert v == pytest.approx(auv.params[name], rel=2e-5, abs=1e-9), name
+        assert v == pytest.approx(auv.params[name], rel=1e-3, abs=1e-9), name
     assert report["depth"]["margin"] < 0.7 and report["heading"]["margin"] < 0.5
+
+
+def test_identify_tolerance_catches_a_wrong_parameter(auv):
+    """The comparison above is not vacuous: a 1 % error in one derived added mass breaks a printed digit."""
+    from sitl import identify
+    params, _ = identify.derive()
+    bad = dict(params, Z_wdot=params["Z_wdot"] * 1.01)
+    assert not all(r["ok"] for r in identify.check(bad))
