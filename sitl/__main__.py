@@ -109,6 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pin the process to CPU N (skipped if not permitted)")
     p.add_argument("--log-states", metavar="FILE",
                    help="write every control step's state as binary records (int64 t_us, 12 float64)")
+    p.add_argument("--sensors", metavar="PRESET|FILE", default=None,
+                   help="simulate the sensors too: HIL_SENSOR, HIL_GPS, VISION_SPEED_ESTIMATE beside ODOMETRY; a "
+                        "preset (ideal, typical, poor) or a sensor file (TOML, docs/navigation.md); default: none")
+    p.add_argument("--seed", type=_int_in("--seed", 0, 2**63 - 1), default=None, metavar="N",
+                   help="seed of the sensor errors (with --sensors; default 0)")
     p.add_argument("--quiet", action="store_true", help="no 'waiting for ...' lines on stderr")
     return p
 
@@ -167,6 +172,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.current is not None:
         auv.current_ned = tuple(args.current)
     x0 = initial_state(args, auv)
+    suite = None
+    if args.seed is not None and args.sensors is None:
+        return _fail("--seed applies with --sensors only")
+    if args.sensors is not None:
+        from sitl.sensors import SensorFileError, SensorSuite, load as load_sensors
+        try:
+            spec = load_sensors(args.sensors)
+        except SensorFileError as e:
+            return _fail(str(e))
+        period_us, substeps, _dt = physics_substeps(args.rate, args.substeps)
+        phys_hz = 1e6 * substeps / period_us
+        if spec.get("imu", "rate_hz") > phys_hz + 1e-9:
+            return _fail(f"--sensors {args.sensors}: IMU rate {spec.get('imu', 'rate_hz'):g} Hz exceeds the "
+                         f"physics rate {phys_hz:g} Hz (raise --substeps)")
+        suite = SensorSuite(spec, auv, seed=args.seed or 0, sysid=args.sysid, compid=args.compid)
 
     if args.log_states:
         try:
@@ -188,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                     realtime=args.realtime, retry_s=args.retry_ms / 1e3, cmd_timeout_s=args.cmd_timeout_ms / 1e3,
                     max_time_s=args.max_time, sysid=args.sysid, compid=args.compid, log_states=args.log_states,
                     quiet=args.quiet)
-    server = HilServer(auv, link, cfg, x0=x0)
+    server = HilServer(auv, link, cfg, x0=x0, sensors=suite)
 
     def on_signal(signum, _frame):
         server.stop(f"stopped by {signal.Signals(signum).name}")
@@ -198,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     mode = "real time" if cfg.realtime else (
         "lockstep, as fast as the autopilot answers" if cfg.speedup == 0.0 else f"lockstep, speedup {cfg.speedup:g}")
     print(f"sitl: {mode}, {cfg.rate_hz:g} Hz control, {server.substeps} x {server.dt_s * 1e3:g} ms RK4, "
-          f"listening on {args.listen}", flush=True)
+          f"listening on {args.listen}" + (f", sensors {args.sensors} seed {args.seed or 0}" if suite else ""),
+          flush=True)
     gc.collect()
     gc.freeze()                                    # the exchange loop allocates nothing: keep the heap still
     code = 0

@@ -300,9 +300,13 @@ class HilServer:
     config : ``HilConfig``
     x0 : initial state (12,), ``[u v w p q r x y z phi theta psi]``; None -> at rest at the origin
     sim : an integrator (``sitl.integrate.Rk4``-like: ``step(thrust_n)``, ``x``); None -> ``Rk4(auv, dt_s, x0)``
+    sensors : a ``sitl.sensors.SensorSuite`` or None (None: ODOMETRY only, exactly as without sensors). With one,
+        every physics step is sampled; lockstep sends the frames due by t_k in one datagram with ODOMETRY(t_k)
+        (before it, so the autopilot has them when its tick runs; a retry re-sends the whole datagram and the
+        autopilot drops the stamps it has seen); real time sends them after the physics step that made them.
     """
 
-    def __init__(self, auv, link, config: HilConfig | None = None, x0=None, sim=None):
+    def __init__(self, auv, link, config: HilConfig | None = None, x0=None, sim=None, sensors=None):
         self.auv = auv
         self.link = link
         self.cfg = cfg = config or HilConfig()
@@ -322,6 +326,13 @@ class HilServer:
         self._init_odometry_frame()
         self._log_buf = bytearray(_LOG_RECORD.size)
         self._log = open(cfg.log_states, "wb") if cfg.log_states else None
+        self.sensors = sensors
+        self._bundle = bytearray()       # lockstep with sensors: the frames of t_k, then ODOMETRY(t_k)
+        self._bundle_k = -1
+        self._bundle_n = 0
+        if sensors is not None:
+            self._sub_us = [round((i + 1) * self.period_us / self.substeps) for i in range(self.substeps)]
+            sensors.sample(0, self.sim.x, self.sim.thrust_n)
 
         self.k = 0                       # control step index; state time t_k = k * period_us
         self.t_us = 0
@@ -387,6 +398,10 @@ class HilServer:
                 f"{c.retries} retries, bad: {c.bad_text()}; {c.other} other, {c.heartbeats} heartbeats")
         if self.cfg.realtime:
             line += f", {c.timeouts} timeouts, {c.slips} slips"
+        if self.sensors is not None:
+            n = self.sensors.counts
+            line += (f"; sensors: {n['imu']} imu, {n['dvl']} dvl ({n['dvl_no_lock']} without lock), "
+                     f"{n['gps_fix']}/{n['gps']} gps with a fix")
         return line
 
     # ------------------------------------------------------------------ lockstep
@@ -437,10 +452,17 @@ class HilServer:
             return False
         self._apply_command(c0, c1, c2, c3, mode)
         sim, thrust = self.sim, self._thrust
-        i = self.substeps
-        while i:                          # thrust held over the control period (zero-order hold)
-            sim.step(thrust)
-            i -= 1
+        sensors = self.sensors
+        if sensors is None:
+            i = self.substeps
+            while i:                      # thrust held over the control period (zero-order hold)
+                sim.step(thrust)
+                i -= 1
+        else:
+            t0 = self.t_us
+            for dt_us in self._sub_us:
+                sim.step(thrust)
+                sensors.sample(t0 + dt_us, sim.x, sim.thrust_n)
         self._last_t_us = t_us
         self._answered = True
         self.k += 1
@@ -475,6 +497,12 @@ class HilServer:
             self.sim.step(self._thrust)
             self._next_step = next_step + self.dt_s
             self._phys_i += 1
+            sensors = self.sensors
+            if sensors is not None:
+                t_phys = self.k * self.period_us + self._sub_us[self._phys_i - 1]
+                sensors.sample(t_phys, self.sim.x, self.sim.thrust_n)
+                if self.link.peer is not None:
+                    sensors.pending(t_phys, self._mav, self.link.write)
             if self._phys_i == self.substeps:
                 self._phys_i = 0
                 self.k += 1
@@ -601,6 +629,21 @@ class HilServer:
         except (OverflowError, struct.error):
             raise RuntimeError(f"plant state diverged at t={self.t_s:.3f} s: {x.tolist()}") from None
         mav = self._mav
+        if self.sensors is not None and not self.cfg.realtime:
+            b = self._bundle
+            if self._bundle_k != self.k:     # a new state: the sensor frames due by t_k go first
+                self._bundle_k = self.k
+                del b[:]
+                self.sensors.pending(self.t_us, mav, b.extend)
+                self._bundle_n = len(b)
+            else:
+                del b[self._bundle_n:]
+            seq = mav.seq
+            mav.seq = (seq + 1) & 0xFF
+            b.extend(odo.seal(seq))
+            self.link.write(b)
+            self.counters.offers += 1
+            return
         seq = mav.seq
         mav.seq = (seq + 1) & 0xFF        # one sequence with pymavlink's HEARTBEAT and STATUSTEXT
         self.link.write(odo.seal(seq))

@@ -65,6 +65,8 @@ class Autopilot:
     # -- receiving
     def recv(self, timeout_s: float):
         """The next message from the plant, or None after ``timeout_s``."""
+        if self._pending:                 # a datagram may carry several frames (the sensors before ODOMETRY)
+            return self._pending.pop(0)
         end = time.monotonic() + timeout_s
         while True:
             left = end - time.monotonic()
