@@ -465,11 +465,14 @@ def main(argv: list[str] | None = None) -> int:
     if "core" in parts:
         steps = args.steps or (10_000 if args.quick else 100_000)
         core = core_part(steps)
+        from firmware_py import bench_nav                 # the navigation filter's step (issue 14)
+        nav = bench_nav.nav_part(min(steps, 20_000))
+        core.update(nav)
         res.update(core)                 # the core issue's keys at the top level, as `--core --json` prints them
         res["core"] = dict(core)         # and under "core", beside "loop", "lockstep", ... (issue 6)
-        targets += core_targets(core)
+        targets += core_targets(core) + bench_nav.nav_targets(nav)
         res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
-        text.append(_format_core(core))
+        text.append(_format_core(core) + "\n" + bench_nav.format_nav(nav))
     others = tuple(p for p in parts if p != "core")
     if others:
         from firmware_py import bench_loop

@@ -37,6 +37,10 @@ def test_bench_core_json_prints_the_figures():
     assert res["core"]["pid_step_us_median"] == res["pid_step_us_median"]     # also under "core" (issue 6)
     assert res["core"]["alloc_bytes_per_step"] == 0
     assert {t["target"] for t in res["targets"]} >= {"0 bytes allocated per step"}
+    # the navigation filter's step (firmware_py/bench_nav.py)
+    assert res["ekf_step_us_median"] > 0 and res["ekf_step_us_p99"] >= res["ekf_step_us_median"]
+    assert res["ekf_alloc_bytes_per_step"] == 0 and res["core"]["ekf_step_us_median"] == res["ekf_step_us_median"]
+    assert {t["target"] for t in res["targets"]} >= {"ekf step median <= 50 us", "ekf 0 bytes allocated per step"}
 
 
 def test_bench_refuses_bad_arguments_in_one_line():

@@ -1,0 +1,122 @@
+"""The navigation filter flown offline against the plant and its sensor model (tests/nav/offline.py)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from firmware_py.bench_nav import _filter, _inputs, _sequence, _traced
+from firmware_py.nav.ekf import ErrorStateEkf, chi2_gate
+from sitl.sensors import load
+from sitl.vehicle import load_vehicle
+from tests.nav.offline import Flight, consistent_params, consistent_spec
+
+
+def _cruise(t, x):
+    """Still for the alignment, then ahead with a slow turn and a little down thrust against the buoyancy."""
+    return (0.0, 0.0, 10.0, 10.0) if t < 1.5 else (40.0, 38.0, 12.0, 12.0)
+
+
+def _submerged(depth=10.0):
+    x0 = load_vehicle().rest_state()
+    x0[8] = depth
+    return x0
+
+
+def test_ideal_sensors_converge_to_the_truth():
+    f = Flight(load("ideal"), seed=0)
+    f.run(40.0, lambda t, x: (0.0, 0.0, 0.0, 0.0) if t < 1.5 else (50.0, 40.0, 20.0, 20.0))
+    assert f.nav.aligned and f.sim.x[8] > 0.5 and np.hypot(f.sim.x[6], f.sim.x[7]) > 30.0   # it went somewhere
+    d, _ = f.error()
+    assert np.linalg.norm(d[:3]) < 0.01                          # position under 1 cm
+    assert np.degrees(np.linalg.norm(d[6:9])) < 0.01             # attitude under 0.01 deg
+    assert np.linalg.norm(d[3:6]) < 0.002
+
+
+def test_nees_over_50_seeded_runs_lies_in_the_95_percent_band():
+    spec = consistent_spec()
+    nees = []
+    for seed in range(50):
+        f = Flight(spec, seed=seed, params=consistent_params(spec))
+        f.run(8.0, lambda t, x: (0.0, 0.0, 0.0, 0.0) if t < 1.5 else (40.0, 30.0, 15.0, 15.0))
+        d, P = f.error()
+        nees.append(float(d @ np.linalg.solve(P, d)))
+    lo, hi = chi2.ppf([0.025, 0.975], 9 * 50) / 50               # the average of 50 chi-square(9) draws
+    assert lo <= np.mean(nees) <= hi, (np.mean(nees), lo, hi)
+
+
+def test_dvl_dropout_error_grows_within_the_uncertainty_and_stops_growing_with_lock_back():
+    spec = consistent_spec([("dropouts = []", "dropouts = [[20.0, 50.0]]")])
+    f = Flight(spec, seed=3, x0=_submerged(), params=consistent_params(spec, NAV_POS_INIT=0.01))
+    log = {}
+
+    def every(fl):
+        if fl.t_us % 5_000_000 == 0:
+            d, P = fl.error()
+            log[fl.t_us // 1_000_000] = (math.hypot(d[0], d[1]), math.sqrt(P[0, 0] + P[1, 1]))
+    f.run(80.0, _cruise, every)
+    assert f.suite.counts["dvl_no_lock"] == 240                  # 30 s at 8 Hz
+    grow_during = log[45][0] - log[20][0]                        # 25 s without lock
+    grow_after = log[80][0] - log[55][0]                         # 25 s with lock back
+    assert log[45][1] > 3.0 * log[20][1]                         # the filter knows it is dead reckoning
+    assert grow_during > 0.5 and log[45][0] < 3.0 * log[45][1]   # the error grew, inside 3 sigma
+    assert grow_after < 0.5 * grow_during                        # lock back: the error (nearly) stops growing
+    assert log[80][1] < 0.5 * log[45][1]
+    assert f.nav.accepted["dvl"] > 0 and f.nav.last_dvl_ok_us > 50_000_000
+
+
+def test_surfacing_with_gps_pulls_the_position_back():
+    spec = consistent_spec([("dropouts = []", "dropouts = [[5.0, 60.0]]")])
+    f = Flight(spec, seed=5, x0=_submerged(5.0), params=consistent_params(spec, NAV_POS_INIT=0.01))
+    err = {}
+
+    def every(fl):
+        if fl.t_us % 1_000_000 == 0:
+            d, _ = fl.error()
+            err[fl.t_us // 1_000_000] = math.hypot(d[0], d[1])
+    f.run(60.0, _cruise, every)                                  # 55 s without DVL: dead reckoning
+    drift = err[60]
+    f.run(40.0, lambda t, x: (20.0, 20.0, -60.0, -60.0), every)  # up to the surface, and stay there
+    assert f.nav.accepted["gps"] > 20
+    assert drift > 0.5 and err[100] < 0.3 * drift and err[100] < 0.5
+
+
+def test_covariance_stays_symmetric_positive_definite_over_a_long_run():
+    spec = load("poor")                                          # dropouts, hard iron, a biased DVL
+    f = Flight(spec, seed=11, x0=_submerged())
+    worst = [0.0, math.inf]
+
+    def every(fl):
+        if fl.t_us % 2_000_000 == 0:
+            P = fl.nav.ekf.P
+            worst[0] = max(worst[0], float(np.max(np.abs(P - P.T))))
+            worst[1] = min(worst[1], float(np.min(np.linalg.eigvalsh(P))))
+    f.run(150.0, _cruise, every)
+    assert worst[0] < 1e-12                                      # symmetrized after every update (rounding left)
+    assert worst[1] > 0.0
+
+
+def test_a_dvl_outlier_is_rejected_by_its_gate_and_changes_nothing():
+    e = ErrorStateEkf()
+    e.reset(0.0, 0.0, 5.0, 1.0, 0.0, 0.0)
+    before = (e.vx, e.vy, e.vz, e.P.copy())
+    r = e.update_velocity_body(3.0, 0.0, 0.0, 1e-4, chi2_gate(5.0, 3))
+    assert r > 1.0
+    assert (e.vx, e.vy, e.vz) == before[:3] and np.array_equal(e.P, before[3])
+    r = e.update_velocity_body(1.01, 0.0, 0.0, 1e-4, chi2_gate(5.0, 3))
+    assert r < 1.0 and abs(e.vx - 1.01) < 0.002                  # a plausible one is taken
+
+
+def test_the_filter_step_allocates_nothing():
+    g1, g2, g3 = chi2_gate(5.0, 1), chi2_gate(10.0, 2), chi2_gate(5.0, 3)
+    imu = _inputs(8000)
+    rows = [(k, *(float(v) for v in imu[k])) for k in range(8000)]
+    peaks = []
+    for rs in (rows[:2000], rows):
+        extra, _ = _traced(_sequence(_filter(), g1, g2, g3), rs)
+        harness, _ = _traced(lambda k, ax, ay, az, gx, gy, gz: None, rs)
+        peaks.append(extra - harness)
+    assert peaks[1] - peaks[0] <= 0                              # nothing kept per step
+    assert peaks[1] <= 64                                        # no temporary array: at most one small object
