@@ -164,6 +164,7 @@ class Firmware:
         from .params import ParamError, build_default_table
         from .perf import Perf
         from .process_params import declare_process_params
+        from .nav.navigator import Navigator, declare_nav_params
         from .topics import Health
 
         try:
@@ -174,6 +175,7 @@ class Firmware:
             params = build_default_table(gains)
             declare_process_params(params)
             declare_link_params(params)          # before the file: it may set FS_GCS_* and MIS_* too
+            declare_nav_params(params)           # NAV_* (docs/navigation.md)
             if args.params:
                 params.load_toml(args.params)
             for name, v in assignments:
@@ -230,6 +232,10 @@ class Firmware:
             self.gcs.close()
             self.plant.close()
             raise UsageError(f"--mission-store {e}") from None
+        self.nav = Navigator(params, home[0], home[1])
+        self.plant.nav = self.nav
+        self.gcs.nav = self.nav
+        self._nav_fs = False
         self.plant.notify = self._notify
         self.gcs.on_reboot = self._on_reboot
         self.reboot = False
@@ -272,6 +278,9 @@ class Firmware:
         """Every tick: the core step on the state just received, then the command out at once (ArduSub order)."""
         try:
             if self.health.plant_ok:
+                nav = self.nav
+                if nav.source:                    # NAV_SOURCE 1: fly on the filter's estimate
+                    nav.write_state(self.core.state, self.plant.stamp_us)
                 self.core.step(dt_s)
         finally:
             self.plant.send_actuators()
@@ -286,6 +295,31 @@ class Firmware:
 
     def _supervise(self, dt_s: float) -> None:
         self.plant.check(self.wall())
+        self._nav_failsafe()
+
+    def _nav_failsafe(self) -> None:
+        """Navigation loss while armed on the filter: NAV_FS_ACTION (0 continue, 1 hold, 2 surface), FAILSAFE_NAV,
+        a STATUSTEXT; recovery reported, the mode left as it is (like the ground-station failsafe)."""
+        from .link.commands import MODE_POSHOLD, MODE_SURFACE
+        from .topics import FAILSAFE_NAV
+        nav, core, health = self.nav, self.core, self.health
+        lost = bool(nav.source) and nav.aligned and nav.nav_lost and core.armed
+        if lost and not self._nav_fs:
+            self._nav_fs = True
+            health.failsafe |= FAILSAFE_NAV
+            action = nav.fs_action
+            if action == 1:
+                core.set_mode(MODE_POSHOLD)
+            elif action == 2:
+                core.set_mode(MODE_SURFACE)
+            what = {0: "continuing", 1: "holding position", 2: "surfacing"}.get(action, "continuing")
+            health.reason = f"navigation lost ({nav.lost_reason}): {what}"
+            self._notify(2, health.reason)                   # MAV_SEVERITY_CRITICAL
+        elif self._nav_fs and not (nav.nav_lost and core.armed):
+            self._nav_fs = False
+            health.failsafe &= ~FAILSAFE_NAV
+            health.reason = "navigation restored"
+            self._notify(5, health.reason)                   # MAV_SEVERITY_NOTICE
 
     def _report(self, dt_s: float) -> None:
         if not self.lockstep:

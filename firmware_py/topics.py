@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["VehicleState", "GuidanceSetpoint", "WrenchSetpoint", "AllocatorStatus", "ThrusterSetpoint",
-           "PilotInput", "Health", "N_THRUSTERS", "FAILSAFE_NONE", "FAILSAFE_PLANT", "FAILSAFE_GCS", "FAILSAFE_FAULT"]
+           "PilotInput", "Health", "N_THRUSTERS", "FAILSAFE_NONE", "FAILSAFE_PLANT", "FAILSAFE_GCS", "FAILSAFE_FAULT",
+           "FAILSAFE_NAV"]
 
 N_THRUSTERS = 4  # 0 port, 1 starboard (horizontal, +x); 2 fore, 3 aft (vertical, +z down)
 
@@ -112,6 +113,7 @@ FAILSAFE_NONE = 0        # Health.failsafe bits: nothing wrong
 FAILSAFE_PLANT = 1       # no state from the plant for longer than PLANT_TIMEOUT (wall): zero thrust
 FAILSAFE_GCS = 2         # no ground-station HEARTBEAT for longer than the link's timeout (wall)
 FAILSAFE_FAULT = 4       # the core's NaN guard tripped (non-finite input): zero thrust
+FAILSAFE_NAV = 8         # flying on the filter and the navigation is lost (NAV_FS_*): NAV_FS_ACTION
 
 
 @dataclass(slots=True)

@@ -90,6 +90,26 @@ class Progress:
             self._drawn = False
 
 
+def _arm_when_ready(client, check=None, wait_s: float = 30.0) -> None:
+    """Arm; a temporary refusal (a pre-arm check: e.g. the navigation filter still aligning) is retried for up to
+    ``wait_s`` wall seconds, as a pilot would; any other refusal, or the wait running out, raises LinkError."""
+    end = time.monotonic() + wait_s
+    while True:
+        try:
+            client.arm(True)
+            return
+        except LinkError as e:
+            if "TEMPORARILY_REJECTED" not in str(e) or time.monotonic() > end:
+                raise
+        why = check() if check is not None else None
+        if why:
+            raise LinkError(why)
+        try:
+            client.wait("HEARTBEAT", 0.3, "heartbeat")
+        except LinkError:
+            pass
+
+
 def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False, station_keep_s: float = 60.0,
                 timeout_s: float | None = None, link_timeout_s: float = 5.0, progress: Progress | None = None,
                 check=None, home: Home | None = None, position_rate_hz: float | None = 0.0) -> RunResult:
@@ -122,7 +142,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         # control tick (ArduPilot semantics): the mission clock starts exactly when the vehicle starts to move.
         # Setting AUTO first would start the mission a ground-station round trip before MISSION_START, a
         # vehicle-time gap that grows with the lockstep speed-up.
-        client.arm(True)
+        _arm_when_ready(client, check)
         tracker = _Tracker(n, res, progress, points, station_keep_s, first_seq=1 if client.home_on_wire else 0)
         client.hooks.append(tracker)     # sees every message, also those consumed inside the waits below
         client.start_mission()
@@ -252,7 +272,8 @@ def _stream_every_tick(client: VehicleClient, rate_hz: float) -> None:
             rate_hz, _t = client.param_get("LOOP_RATE", timeout_s=1.5)
         except LinkError:
             rate_hz = 50.0
-    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS):
+    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                   mavlink.MAVLINK_MSG_ID_SIM_STATE):      # the truth, sent only when flying on sensors
         client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, check=False)
 
 

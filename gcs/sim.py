@@ -139,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
     p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
                    help="wait this long for the vehicle's first heartbeat")
+    p.add_argument("--nav", choices=["truth", "ekf"], default="truth",
+                   help="navigation source: truth (the plant's state, the paper's assumption; default) or ekf (the "
+                        "autopilot's filter on simulated sensors, NAV_SOURCE=1)")
+    p.add_argument("--sensors", metavar="PRESET|FILE", default=None,
+                   help="the plant's sensors (ideal, typical, poor or a sensor file); default none, typical with --nav ekf")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the sensor errors (default 0)")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     return p
 
@@ -168,6 +174,16 @@ def _validate(a) -> None:
             raise UsageError(f"--param {name}: {val!r} is not a number") from None
     if a.speedup is None:       # a vehicle left to an external ground station runs at real-time pace
         a.speedup = 1.0 if a.no_mission else 0.0
+    if a.nav == "ekf" and a.sensors is None:
+        a.sensors = "typical"
+    if a.sensors is not None:
+        from sitl.sensors import SensorFileError, load as load_sensors
+        try:
+            load_sensors(a.sensors)
+        except SensorFileError as e:
+            raise UsageError(str(e)) from None
+    if a.seed < 0:
+        raise UsageError(f"--seed {a.seed}: must be >= 0")
     if not 1 <= a.gcs_port <= 65535:
         raise UsageError(f"--gcs-port: {a.gcs_port} is not a UDP port")
     for opt in ("param_store", "mission_store"):
@@ -203,6 +219,10 @@ def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int |
         fw.append("--realtime")
     else:
         sitl += ["--speedup", repr(a.speedup)]
+    if getattr(a, "sensors", None) is not None:
+        sitl += ["--sensors", a.sensors, "--seed", str(a.seed)]
+    if getattr(a, "nav", "truth") == "ekf":
+        fw += ["--param", "NAV_SOURCE=1"]
     if a.rate is not None:
         sitl += ["--rate", repr(a.rate)]
         fw += ["--rate", repr(a.rate)]
@@ -295,6 +315,14 @@ def _table(summary: dict) -> str:
                     f"{thr:>14} {_f(s['max_abs_pitch_deg'], 1):>11} {_f(s['overshoot_m'], 2):>11} "
                     f"{_f(s['loop']['rate_hz'], 1):>7} {_f(s['loop'].get('realtime_factor'), 1):>6} "
                     f"{_f(s['loop'].get('ticks_per_wall_s'), 0):>12}")
+    nav = [(name, s["navigation"]) for name, s in summary.items()
+           if isinstance(s, dict) and isinstance(s.get("navigation"), dict) and s["navigation"].get("samples")]
+    if nav:
+        rows += ["", "navigation error (estimate - truth, MISSION_START to the end; the figures above are the truth's)",
+                 f"{'run':<10} {'horiz RMS m':>11} {'horiz max m':>11} {'depth RMS m':>11} {'depth max m':>11}"]
+        for name, n in nav:
+            rows.append(f"{name:<10} {_f(n['horizontal_rms_m'], 3):>11} {_f(n['horizontal_max_m'], 3):>11} "
+                        f"{_f(n['depth_rms_m'], 3):>11} {_f(n['depth_max_m'], 3):>11}")
     return "\n".join(rows)
 
 

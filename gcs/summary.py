@@ -10,6 +10,10 @@
   ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, ticks_per_wall_s, realtime_factor, overruns,
   wake_p99_us}, ``overshoot_m`` and ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
+- Flown on the navigation filter (``auv-sim --nav ekf``): the vehicle relays the plant's truth as SIM_STATE
+  right after each LOCAL_POSITION_NED (the estimate); then ``pos`` is the truth, ``est_pos`` the estimate, every
+  figure above is judged from the truth, and ``navigation`` gives the estimate's error (RMS and max,
+  horizontal and depth) from MISSION_START to the end (docs/navigation.md).
 
 Definitions (docs/simulation.md):
 - ``time_s`` of a waypoint: vehicle time of the first LOCAL_POSITION_NED sample after its
@@ -73,6 +77,7 @@ class Flight:
     loop: dict = field(default_factory=dict)                        # name -> [values]
     statustexts: list = field(default_factory=list)                 # [(vehicle_time_s, severity, text)]
     end_s: float = math.nan
+    est_pos: np.ndarray | None = None      # the estimate (LOCAL_POSITION_NED) when pos is the truth (SIM_STATE)
 
     @property
     def label(self) -> str:
@@ -90,6 +95,7 @@ def load_flight(path: str | Path) -> Flight:
     fl = Flight(path=str(path))
     t_ms = None
     ts, tws, ps, pts, pds, tts, tns = [], [], [], [], [], [], []
+    truth: list = []              # SIM_STATE position paired with each LOCAL_POSITION_NED (None: none came)
     pending: list = []            # events waiting for the next position sample: ("start" | seq)
     last_stamp = math.nan
     gcs_items: dict[int, object] = {}
@@ -114,6 +120,12 @@ def load_flight(path: str | Path) -> Flight:
             t_ms = ms
             last_stamp = ms / 1000.0 if last_stamp != last_stamp else max(last_stamp, ms / 1000.0)
         now = t_ms / 1000.0 if t_ms is not None else math.nan
+        if typ == "SIM_STATE":
+            if ps and home_pos is not None and len(truth) < len(ps):     # the truth of the last position sample
+                n_, e_ = ned_from_global(m.lat_int / 1e7, m.lon_int / 1e7, home_pos[0], home_pos[1])
+                truth.extend([None] * (len(ps) - 1 - len(truth)))
+                truth.append((n_, e_, -m.alt))
+            continue
         if typ == "LOCAL_POSITION_NED":
             ts.append(m.time_boot_ms / 1000.0)
             tws.append(getattr(m, "_timestamp", math.nan))
@@ -146,6 +158,15 @@ def load_flight(path: str | Path) -> Flight:
         elif typ == "STATUSTEXT":
             fl.statustexts.append((now, m.severity, m.text))
     fl.t, fl.t_wall, fl.pos = np.asarray(ts, float), np.asarray(tws, float), np.asarray(ps, float).reshape(-1, 3)
+    if truth and sum(v is not None for v in truth) >= 0.5 * len(ps):
+        truth.extend([None] * (len(ps) - len(truth)))
+        first_t = next(v for v in truth if v is not None)
+        tp = np.empty((len(ps), 3))
+        last = first_t
+        for i, v in enumerate(truth):            # a sample without its SIM_STATE takes the one before
+            last = v if v is not None else last
+            tp[i] = last
+        fl.est_pos, fl.pos = fl.pos, tp
     fl.pitch_t, fl.pitch_deg = np.asarray(pts, float), np.asarray(pds, float)
     fl.thrust_t, fl.thrust_n = np.asarray(tts, float), np.asarray(tns, float).reshape(-1, 4)
     for ev in pending:            # events after the last position sample (a log cut short)
@@ -250,8 +271,23 @@ def summarize(fl: Flight) -> dict:
         "params": {k: fl.params[k] for k in ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_KU", "WP_KS",
                                              "SK_RADIUS", "SK_HYST") if k in fl.params},
     }
+    if fl.est_pos is not None:
+        out["navigation"] = _nav_error(fl, start, end)
     out["checks"] = _checks(out, order, n)
     return out
+
+
+def _nav_error(fl: Flight, start: float, end: float) -> dict:
+    """The estimate's error against the truth over the run: RMS and max, horizontal and depth, m."""
+    sel = (fl.t >= start - 1e-9) & (fl.t <= end + 1e-9)
+    d = fl.est_pos[sel] - fl.pos[sel]
+    if not len(d):
+        return {"judged_from": "truth (SIM_STATE)", "samples": 0}
+    h = np.hypot(d[:, 0], d[:, 1])
+    z = np.abs(d[:, 2])
+    return {"judged_from": "truth (SIM_STATE)", "samples": int(len(d)),
+            "horizontal_rms_m": round(float(np.sqrt(np.mean(h * h))), 3), "horizontal_max_m": round(float(h.max()), 3),
+            "depth_rms_m": round(float(np.sqrt(np.mean(z * z))), 3), "depth_max_m": round(float(z.max()), 3)}
 
 
 def _loop(fl: Flight, start: float, end: float) -> dict:

@@ -15,6 +15,9 @@
   (``core.out`` zeroed by a core step on the now invalid state, which also resets the controllers, and a zero
   HIL_ACTUATOR_CONTROLS), ``Health.plant_ok`` False and FAILSAFE_PLANT set, a STATUSTEXT; the next new state
   clears it. Before the first state there is no failsafe, only ``plant_ok`` False (waiting for the plant).
+- Sensor messages (``auv-sitl --sensors``): HIL_SENSOR, HIL_GPS and VISION_SPEED_ESTIMATE go to the navigator
+  (``nav`` set: ``firmware_py.nav``); with NAV_SOURCE = ekf the ODOMETRY is the truth, kept in ``nav.truth``
+  for scoring and SIM_STATE, and ``core.state`` is the filter's estimate (written by the control task).
 - Malformed datagrams (bad CRC, junk, unknown ids), non-finite or badly framed states, and messages we do not
   use are counted (``Health.plant_bad``, ``counters``) and dropped.
 
@@ -34,6 +37,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from ..clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
+from ..nav.messages import HIL_GPS, HIL_SENSOR, VISION_SPEED
+from ..nav.messages import dispatch as nav_dispatch
 from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
 from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
 from .urls import DEFAULT_SIM_URL, LinkOpenError, check_url
@@ -107,9 +112,11 @@ class SimLink:
         self.on_tick = None            # callable(t_s, dt_s, wall_s): a new state in lockstep
         self.on_reset = None           # callable(t_s): vehicle time went backwards
         self.on_first_state = None     # callable(): the very first state is in core.state (before its tick)
+        self.nav = None                # firmware_py.nav.navigator.Navigator: takes the sensor messages
         self.stamp_us = 0              # time_usec of the state being answered
         self.last_rx_wall = -math.inf  # wall time of the last new or repeated state
-        self.counters = {"odometry": 0, "heartbeat": 0, "other": 0, "bad_state": 0, "sent": 0, "dup_answers": 0}
+        self.counters = {"odometry": 0, "heartbeat": 0, "other": 0, "bad_state": 0, "sent": 0, "dup_answers": 0,
+                         "sensor": 0}
         # the command last sent for stamp_us (lockstep duplicates are answered with exactly this)
         self._c0 = self._c1 = self._c2 = self._c3 = 0.0
         self._mode = _CUSTOM
@@ -164,6 +171,9 @@ class SimLink:
                     new += self._on_odometry(wall_s)
                 elif msg_id == _HB_ID:
                     self.counters["heartbeat"] += 1
+                elif (msg_id == HIL_SENSOR or msg_id == HIL_GPS or msg_id == VISION_SPEED) and self.nav is not None:
+                    self.counters["sensor"] += 1
+                    nav_dispatch(msg_id, framer.payload, self.nav)
                 else:
                     self.counters["other"] += 1
             if self._datagrams:
@@ -194,6 +204,8 @@ class SimLink:
         if kind == STAMP_BACKWARDS:
             health.plant_back += 1
             self.core.reset()
+            if self.nav is not None:
+                self.nav.reset()
             if self.on_reset is not None:
                 self.on_reset(t_us * 1e-6)
             self.notify(mavlink.MAV_SEVERITY_WARNING, f"plant time went back to {t_us * 1e-6:.3f} s: reset")
@@ -202,7 +214,8 @@ class SimLink:
         qx *= inv
         qy *= inv
         qz *= inv
-        st = self.core.state
+        nav = self.nav
+        st = self.core.state if nav is None or nav.source == 0 else nav.truth   # NAV_SOURCE 1: the truth aside
         st.time_us = t_us
         st.x = x
         st.y = y

@@ -146,6 +146,11 @@ class CommandHandler:
         if arm and not force and not (link.health.plant_ok and not link.core.fault):
             link.statustext(mavlink.MAV_SEVERITY_WARNING, "Arming refused: no vehicle state (plant silent)")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
+        nav = getattr(link, "nav", None)
+        why = nav.arming_check() if arm and not force and nav is not None else ""
+        if why:                               # a pre-arm check, as ArduSub's: the filter must be aligned
+            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Arming refused: {why}")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
         was = link.core.armed
         link.core.arm(arm)
         if link.core.armed != arm:

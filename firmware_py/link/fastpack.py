@@ -20,7 +20,8 @@ except ImportError:            # pragma: no cover - fastcrc is a dependency
     _crc = None
 
 __all__ = ["FastSender", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD", "NAV_CONTROLLER_OUTPUT",
-           "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS", "NAMED_VALUE_FLOAT", "SYS_STATUS", "SYSTEM_TIME", "HEARTBEAT"]
+           "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS", "NAMED_VALUE_FLOAT", "SYS_STATUS", "SYSTEM_TIME", "HEARTBEAT",
+           "ESTIMATOR_STATUS", "SIM_STATE", "SCALED_IMU", "SCALED_PRESSURE", "GPS_RAW_INT"]
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -96,3 +97,8 @@ NAMED_VALUE_FLOAT = mavlink.MAVLink_named_value_float_message
 SYS_STATUS = mavlink.MAVLink_sys_status_message
 SYSTEM_TIME = mavlink.MAVLink_system_time_message
 HEARTBEAT = mavlink.MAVLink_heartbeat_message
+ESTIMATOR_STATUS = mavlink.MAVLink_estimator_status_message
+SIM_STATE = mavlink.MAVLink_sim_state_message
+SCALED_IMU = mavlink.MAVLink_scaled_imu_message
+SCALED_PRESSURE = mavlink.MAVLink_scaled_pressure_message
+GPS_RAW_INT = mavlink.MAVLink_gps_raw_int_message

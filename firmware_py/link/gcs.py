@@ -160,6 +160,7 @@ class GcsLink:
         self.mission_dirty = False     # the mission changed since it was last written to mission_file
         self.mission_error = ""        # the last error writing it
         self.stats = LinkStats()
+        self.nav = None                # firmware_py.nav.navigator.Navigator (the process sets it): DVL messages
         self.vehicle_time_us = 0
         self.wall_s = 0.0
         try:
@@ -206,6 +207,7 @@ class GcsLink:
             "SET_POSITION_TARGET_LOCAL_NED": self.guided.handle_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self.guided.handle_global,
             "MANUAL_CONTROL": self.pilot.handle,
+            "VISION_SPEED_ESTIMATE": self._on_vision_speed,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
 
@@ -394,6 +396,18 @@ class GcsLink:
             self.stats.last_error = f"send {getattr(fn, '__name__', fn)}: {type(e).__name__}: {e}"
 
     # --- messages in --------------------------------------------------------------------------------------
+    def _on_vision_speed(self, m, wall_s: float) -> None:
+        """A DVL on the companion computer (a BlueOS driver): body-frame velocity over ground to the navigator,
+        stamped with the vehicle time it arrives at (the companion's clock is not ours)."""
+        nav = self.nav
+        vals = (m.x, m.y, m.z)
+        if nav is None or not all(math.isfinite(v) for v in vals):
+            self.stats.rx_unexpected += 1
+            return
+        cov = getattr(m, "covariance", None)
+        var = float(cov[0]) if cov else math.nan
+        nav.on_dvl(self.vehicle_time_us, float(m.x), float(m.y), float(m.z), var)
+
     def _on_heartbeat(self, m, wall_s: float) -> None:
         if m.type == mavlink.MAV_TYPE_GCS:
             self._gcs_seen = True

@@ -45,6 +45,12 @@ DEFAULT_INTERVALS_US: dict[int, int] = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 100_000,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5_000_000,
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1_000_000,
+    # navigation (docs/navigation.md): sent only while the plant sends sensors (auv-sitl --sensors)
+    mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 200_000,
+    mavlink.MAVLINK_MSG_ID_SIM_STATE: 100_000,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 100_000,
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: 200_000,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 200_000,
 }
 # streams that also go out once per wall second while the vehicle clock is slower than the wall clock
 _WALL_FLOOR_IDS = frozenset((mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_SYS_STATUS,
@@ -176,6 +182,11 @@ class Telemetry:
             mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.send_actuator_output,
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: self.send_home_position,
             mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self.send_perf,
+            mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.send_estimator_status,
+            mavlink.MAVLINK_MSG_ID_SIM_STATE: self.send_sim_state,
+            mavlink.MAVLINK_MSG_ID_SCALED_IMU: self.send_scaled_imu,
+            mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: self.send_scaled_pressure,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: self.send_gps_raw,
         }
         self.streams: dict[int, Stream] = {mid: Stream(mid, DEFAULT_INTERVALS_US[mid], fn) for mid, fn in builders.items()}
         self._list = list(self.streams.values())
@@ -322,6 +333,72 @@ class Telemetry:
         link = self.link
         link.mav.home_position_send(_i32(link.home_lat_deg * 1e7), _i32(link.home_lon_deg * 1e7), 0, 0.0, 0.0, 0.0,
                                     [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, now_us)
+
+    # --- navigation (only while sensor messages come: ``nav.imu_count`` > 0) ---------------------------------
+    def _nav(self):
+        nav = getattr(self.link, "nav", None)
+        return nav if nav is not None and nav.imu_count > 0 else None
+
+    def send_estimator_status(self, now_us: int) -> None:
+        nav = self._nav()
+        if nav is None:
+            return
+        if nav.aligned:
+            flags = (mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
+                     | mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_VERT_ABS | mavlink.ESTIMATOR_PRED_POS_HORIZ_REL)
+            if nav.last_gps_ok_us >= 0 and now_us - nav.last_gps_ok_us < 10_000_000:
+                flags |= mavlink.ESTIMATOR_POS_HORIZ_ABS | mavlink.ESTIMATOR_PRED_POS_HORIZ_ABS
+            sh, sv = nav.ekf.pos_sigma_h(), nav.ekf.pos_sigma_v()
+        else:
+            flags = 1 << 11                      # ESTIMATOR_UNINITIALIZED (not in every pymavlink release)
+            sh = sv = math.nan
+        r = lambda v: v if v - v == 0.0 else -1.0      # noqa: E731 (a rejected-forever ratio is inf: sent as -1)
+        self.link.fast.send(fp.ESTIMATOR_STATUS, now_us, flags, r(nav.ratio_vel), r(nav.ratio_pos_h),
+                            r(nav.ratio_pos_v), r(nav.ratio_mag), 0.0, 0.0, sh, sv)
+
+    def send_sim_state(self, now_us: int) -> None:
+        """The plant's truth (ODOMETRY) as ArduPilot's SITL relays it, so one log holds estimate and truth."""
+        nav = self._nav()
+        if nav is None:
+            return
+        st = nav.truth if nav.source else self.core.state
+        if not st.valid:
+            return
+        link = self.link
+        cr, sr = math.cos(0.5 * st.phi), math.sin(0.5 * st.phi)
+        cp, sp = math.cos(0.5 * st.theta), math.sin(0.5 * st.theta)
+        cy, sy = math.cos(0.5 * st.psi), math.sin(0.5 * st.psi)
+        lat, lon = geo.global_from_ned(st.x, st.y, link.home_lat_deg, link.home_lon_deg)
+        vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
+        link.fast.send(fp.SIM_STATE, cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                       cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, st.phi, st.theta, st.psi,
+                       0.0, 0.0, 0.0, st.p, st.q, st.r, lat, lon, -st.z, 0.0, 0.0, vn, ve, vd,
+                       _i32(lat * 1e7), _i32(lon * 1e7))
+
+    def send_scaled_imu(self, now_us: int) -> None:
+        nav = self._nav()
+        if nav is None:
+            return
+        g = 1000.0 / 9.80665
+        self.link.fast.send(fp.SCALED_IMU, (now_us // 1000) & _U32, _i16(nav.ax * g), _i16(nav.ay * g),
+                            _i16(nav.az * g), _i16(nav.gx * 1000.0), _i16(nav.gy * 1000.0), _i16(nav.gz * 1000.0),
+                            _i16(nav.mx * 1000.0), _i16(nav.my * 1000.0), _i16(nav.mz * 1000.0), 1500)
+
+    def send_scaled_pressure(self, now_us: int) -> None:
+        nav = self._nav()
+        if nav is None or nav.press_us < 0:
+            return
+        self.link.fast.send(fp.SCALED_PRESSURE, (now_us // 1000) & _U32, nav.press_hpa, 0.0, 1500, 0)
+
+    def send_gps_raw(self, now_us: int) -> None:
+        nav = self._nav()
+        if nav is None or nav.gps_us < 0:
+            return
+        fix = nav.gps_fix
+        self.link.fast.send(fp.GPS_RAW_INT, nav.gps_us, fix, nav.gps_lat_e7 if fix >= 2 else 0,
+                            nav.gps_lon_e7 if fix >= 2 else 0, nav.gps_alt_mm if fix >= 2 else 0,
+                            nav.gps_eph if fix >= 2 else 65535, 65535, nav.gps_vel_cm if fix >= 2 else 65535,
+                            nav.gps_cog_cdeg if fix >= 2 else 65535, 10 if fix >= 2 else 0, 0, 0, 0, 0, 0, 0)
 
     def send_perf(self, now_us: int) -> None:
         perf = self.link.perf
