@@ -13,7 +13,10 @@
 - Flown on the navigation filter (``auv-sim --nav ekf``): the vehicle relays the plant's truth as SIM_STATE
   right after each LOCAL_POSITION_NED (the estimate); then ``pos`` is the truth, ``est_pos`` the estimate, every
   figure above is judged from the truth, and ``navigation`` gives the estimate's error (RMS and max,
-  horizontal and depth) from MISSION_START to the end (docs/navigation.md).
+  horizontal and depth) from MISSION_START to the end (docs/navigation.md). One exception: the circle of
+  acceptance (eq. 3) is the autopilot's test on its own position, so ``within_coa`` checks the estimate's
+  distance (``estimate_miss_distance_m``, beside the truth's ``miss_distance_m``, which may exceed the radius
+  by up to the navigation error).
 
 Definitions (docs/simulation.md):
 - ``time_s`` of a waypoint: vehicle time of the first LOCAL_POSITION_NED sample after its
@@ -227,6 +230,10 @@ def summarize(fl: Flight) -> dict:
             p = _pos_at(fl, tr)
             entry["time_s"] = round(tr - start, 3)
             entry["miss_distance_m"] = round(math.hypot(p[0] - wn, p[1] - we), 3)
+            if fl.est_pos is not None:     # the autopilot decided on its own position: the estimate's distance
+                i = min(int(np.searchsorted(fl.t, tr - 1e-9)), len(fl.t) - 1)
+                q = fl.est_pos[i]
+                entry["estimate_miss_distance_m"] = round(math.hypot(q[0] - wn, q[1] - we), 3)
             entry["depth_error_m"] = round(abs(p[2] - wd), 3)
             t_next = reached.get(k + 1, fl.end_s)
             window = (fl.t >= tr) & (fl.t <= t_next)
@@ -323,7 +330,8 @@ def _checks(s: dict, order: list, n: int) -> dict:
     sk = s["station_keeping"]
     return {
         "reached_in_order": n > 0 and order[:n] == list(range(1, n + 1)),
-        "within_coa": all(w["miss_distance_m"] is not None and w["miss_distance_m"] <= w["radius_m"] + _TOL
+        "within_coa": all(w["miss_distance_m"] is not None
+                          and w.get("estimate_miss_distance_m", w["miss_distance_m"]) <= w["radius_m"] + _TOL
                           for w in wps),
         "within_depth_tol": all(w["depth_error_m"] is not None and w["depth_error_m"] < LIMITS["depth_tol_m"]
                                 for w in wps),

@@ -33,11 +33,30 @@ _dot = getattr(np.dot, "_implementation", np.dot)
 
 
 def chi2_gate(sigma: float, dof: int) -> float:
-    """Gate threshold on NIS for ``dof`` measurements: the chi-square quantile at the probability that a normal
-    lies within ``sigma`` standard deviations (sigma = 5 -> 25 for one measurement). Slow path (scipy)."""
-    from scipy.stats import chi2
-    p = math.erf(sigma / math.sqrt(2.0))
-    return float(chi2.ppf(p, dof))
+    """Gate threshold on NIS for ``dof`` (1-3) measurements: the chi-square quantile at the probability that a
+    normal lies within ``sigma`` standard deviations (sigma = 5: 25 for one measurement). Closed forms of the
+    chi-square tail for 1, 2, 3 degrees of freedom (in erfc, exact far out), the last inverted by bisection;
+    slow path, no scipy in the firmware."""
+    q = math.erfc(sigma / math.sqrt(2.0))          # the tail probability
+    if dof == 1:
+        return sigma * sigma
+    if dof == 2:
+        return -2.0 * math.log(q)
+    if dof != 3:
+        raise ValueError(f"chi2_gate: dof {dof} not in 1..3")
+
+    def tail3(x: float) -> float:
+        return math.erfc(math.sqrt(0.5 * x)) + math.sqrt(2.0 * x / math.pi) * math.exp(-0.5 * x)
+    lo, hi = 0.0, 1.0
+    while tail3(hi) > q:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if tail3(mid) > q:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 class _Work:
@@ -245,6 +264,16 @@ class ErrorStateEkf:
         R = wk.R
         R[0, 0] = R[1, 1] = var
         return self._update(wk, gate)
+
+    def reset_ne(self, north: float, east: float, var: float) -> None:
+        """Put the horizontal position at a fix (the filter refused it too long): p_x, p_y set, their rows and
+        columns of P cleared, their variances ``var`` (slow path: a few times a flight at most)."""
+        self.px = float(north)
+        self.py = float(east)
+        P = self.P
+        P[0:2, :] = 0.0
+        P[:, 0:2] = 0.0
+        P[0, 0] = P[1, 1] = var
 
     def update_velocity_body(self, u: float, v: float, w: float, var: float, gate: float) -> float:
         """Velocity over ground in body axes (DVL): h = R^T v, H_v = R^T, H_theta = [R^T v]x."""

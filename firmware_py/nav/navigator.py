@@ -46,6 +46,8 @@ NAV_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("NAV_GATE", 5.0, "sigma", 1.0, 100.0,
              "Innovation gate: a measurement whose NIS exceeds the chi-square quantile of this many sigma is rejected"),
     ParamDef("NAV_GPS_GATE", 10.0, "sigma", 1.0, 1000.0, "Innovation gate of the GPS (a wider one: drift after a dive)"),
+    ParamDef("NAV_GPS_RESET", 5.0, "s", 0.5, 600.0,
+             "GPS fixes refused by the gate for this long: the horizontal position is reset to the fix"),
     ParamDef("NAV_ALIGN_TIME", 1.0, "s", 0.05, 60.0, "Alignment: IMU averaging time at rest"),
     ParamDef("NAV_POS_INIT", 2.0, "m", 0.01, 1000.0, "Alignment without a GPS fix: home, with this uncertainty"),
     ParamDef("NAV_RHO", 1025.0, "kg/m^3", 900.0, 1100.0, "Water density for depth from pressure"),
@@ -107,6 +109,8 @@ class Navigator:
         self.nav_lost = False
         self.lost_reason = ""
         self.imu_count = 0
+        self.gps_resets = 0
+        self._gps_refused_since = -1
         # alignment accumulators
         self._sax = self._say = self._saz = 0.0
         self._n_align = 0
@@ -142,6 +146,7 @@ class Navigator:
         self.fs_action = int(p("NAV_FS_ACTION"))
         self.fs_pos = p("NAV_FS_POS")
         self.fs_dvl_us = round(p("NAV_FS_DVL") * 1e6)
+        self.gps_reset_us = round(p("NAV_GPS_RESET") * 1e6)
 
     def reset(self) -> None:
         """Start the alignment again (the plant restarted)."""
@@ -153,6 +158,7 @@ class Navigator:
         self.imu_us = self.mag_us = self.press_us = self.dvl_us = self.gps_us = -1
         self.last_dvl_ok_us = self.last_gps_ok_us = -1
         self.nav_lost = False
+        self._gps_refused_since = -1
 
     # ------------------------------------------------------------------ sensor entry points
     def on_imu(self, t_us: int, ax: float, ay: float, az: float, gx: float, gy: float, gz: float) -> bool:
@@ -228,6 +234,14 @@ class Navigator:
         r = self.ekf.update_ne(n, e, self.var_gps, self.gate_gps)
         self.ratio_pos_h = r
         if self._count("gps", r):
+            self.last_gps_ok_us = t_us
+            self._gps_refused_since = -1
+        elif self._gps_refused_since < 0:
+            self._gps_refused_since = t_us
+        elif t_us - self._gps_refused_since > self.gps_reset_us:
+            self.ekf.reset_ne(n, e, self.var_gps)        # the fixes agree with each other, not with us: take them
+            self.gps_resets += 1
+            self._gps_refused_since = -1
             self.last_gps_ok_us = t_us
 
     def _count(self, kind: str, ratio: float) -> bool:

@@ -120,3 +120,23 @@ def test_the_filter_step_allocates_nothing():
         peaks.append(extra - harness)
     assert peaks[1] - peaks[0] <= 0                              # nothing kept per step
     assert peaks[1] <= 64                                        # no temporary array: at most one small object
+
+
+def test_gates_match_the_chi_square_quantiles():
+    from scipy.stats import chi2 as c2, norm
+    for sigma in (3.0, 5.0, 10.0):
+        for dof in (1, 2, 3):
+            assert chi2_gate(sigma, dof) == pytest.approx(c2.isf(2.0 * norm.sf(sigma), dof), rel=1e-9)
+
+
+def test_gps_refused_too_long_resets_the_position_to_the_fix():
+    spec = consistent_spec()
+    f = Flight(spec, seed=1, params=consistent_params(spec, NAV_GPS_RESET=2.0))
+    f.run(3.0)                                                   # aligned at the surface on GPS
+    e = f.nav.ekf
+    e.px += 50.0                                                 # a position jump the filter is sure of
+    e.P[0, 0] = e.P[1, 1] = 0.01
+    f.run(1.0)
+    assert f.nav.rejected["gps"] >= 3 and f.nav.gps_resets == 0
+    f.run(2.5)
+    assert f.nav.gps_resets == 1 and abs(f.error()[0][0]) < 2.0
