@@ -19,7 +19,8 @@ POSHOLD = 16
 def _vehicle(spawn, tmp_path, sitl_extra=(), fw_extra=()):
     sim_port, gcs_port = free_udp_port(), free_udp_port()
     gcs = VehicleClient(f"udpin:127.0.0.1:{gcs_port}")
-    spawn(sitl_args(sim_port, "--speedup", "1", "--quiet", *sitl_extra), name="sitl")
+    pace = () if "--realtime" in sitl_extra else ("--speedup", "1")
+    spawn(sitl_args(sim_port, *pace, "--quiet", *sitl_extra), name="sitl")
     fw = spawn(firmware_args(sim_port, gcs_port, "--param", "NAV_SOURCE=1", *fw_extra), name="fw")
     gcs.wait_heartbeat(timeout_s=20)
     assert heard(gcs, "plant link up", 10), fw.output()
@@ -84,3 +85,25 @@ def test_navigation_failsafe_on_a_forced_dvl_loss_surfaces(spawn, tmp_path):
         assert fw.alive()
     finally:
         gcs.close()
+
+
+def test_real_time_too_the_filter_aligns_and_the_vehicle_holds_on_it(spawn, tmp_path):
+    gcs, fw = _vehicle(spawn, tmp_path, ("--sensors", "typical", "--realtime"),
+                       ("--realtime", "--param", "NAV_ALIGN_TIME=0.5"))
+    try:
+        assert wait_until(lambda: _try_arm(gcs), 10.0, interval_s=0.2), list(gcs.statustexts)
+        gcs.set_mode("POSHOLD")
+        truth = gcs.wait("SIM_STATE", 3.0, "SIM_STATE")
+        est = gcs.wait("LOCAL_POSITION_NED", 3.0, "LOCAL_POSITION_NED")
+        assert abs(est.z + truth.alt) < 0.05                     # depth: estimate vs truth
+        assert gcs.wait("ESTIMATOR_STATUS", 3.0, "ESTIMATOR_STATUS").flags & mavlink.ESTIMATOR_ATTITUDE
+    finally:
+        gcs.close()
+
+
+def _try_arm(gcs) -> bool:
+    try:
+        gcs.arm(True)
+        return True
+    except LinkError:
+        return False
