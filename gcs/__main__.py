@@ -24,8 +24,8 @@ import tomllib
 from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
-from firmware_py.geo import global_from_ned
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.geo import global_from_ned
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
 from gcs.tlog import Recorder

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
-from firmware_py.child import ChildProcess
-from firmware_py.cpu import allowed_cpus, idlest_cpu
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.child import ChildProcess
+from auv_common.cpu import allowed_cpus, idlest_cpu
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission

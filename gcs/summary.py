@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink import mavutil
 
-from firmware_py.geo import ned_from_global
+from auv_common.geo import ned_from_global
 from gcs.tlog import read_tlog, vehicle_time_ms
 
 __all__ = ["Flight", "load_flight", "summarize", "conclusions", "LIMITS", "LOOP_NAMES"]
@@ -70,7 +70,7 @@ class Flight:
     start_s: float = math.nan
     reached: list = field(default_factory=list)                     # [(seq, vehicle_time_s)], in order
     params: dict = field(default_factory=dict)
-    loop: dict = field(default_factory=dict)                        # name -> [values]
+    loop: dict = field(default_factory=dict)                        # name -> [(vehicle time s, value)]
     statustexts: list = field(default_factory=list)                 # [(vehicle_time_s, severity, text)]
     end_s: float = math.nan
 
@@ -142,7 +142,7 @@ def load_flight(path: str | Path) -> Flight:
         elif typ == "PARAM_VALUE":
             fl.params[m.param_id] = float(m.param_value)
         elif typ == "NAMED_VALUE_FLOAT":
-            fl.loop.setdefault(m.name, []).append(float(m.value))
+            fl.loop.setdefault(m.name, []).append((now, float(m.value)))
         elif typ == "STATUSTEXT":
             fl.statustexts.append((now, m.severity, m.text))
     fl.t, fl.t_wall, fl.pos = np.asarray(ts, float), np.asarray(tws, float), np.asarray(ps, float).reshape(-1, 3)
@@ -272,7 +272,9 @@ def _loop(fl: Flight, start: float, end: float) -> dict:
             factor = round(float((t[-1] - t[0]) / w), 2)
     loop = {"rate_hz": rate, "realtime_factor": factor}
     for key, names in LOOP_NAMES.items():
-        vals = next((fl.loop[nm] for nm in names if nm in fl.loop), None)
+        stamped = next((fl.loop[nm] for nm in names if nm in fl.loop), None) or []
+        # the values sent while the mission flew (before it the lockstep loop idles and reports 0 Hz)
+        vals = [v for tv, v in stamped if start - 1e-9 <= tv <= end + 1e-9] or [v for _, v in stamped]
         if not vals:
             loop[key] = None
         elif key == "ticks_per_wall_s":

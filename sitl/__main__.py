@@ -18,14 +18,9 @@ import sys
 
 import sitl  # noqa: F401  (MAVLink 2, common dialect)
 
+from auv_common.cli import Parser, parse
+
 __all__ = ["main", "build_parser", "initial_state"]
-
-
-class _OneLineParser(argparse.ArgumentParser):
-    """argparse that reports a bad argument on one line (``sitl: error: ...``) with exit code 2."""
-
-    def error(self, message: str):  # noqa: D401
-        self.exit(2, f"sitl: error: {message}\n")
 
 
 def _floats(text: str, n: int, name: str) -> list[float]:
@@ -69,7 +64,7 @@ def _int_in(name: str, lo: int, hi: int):
 
 def build_parser() -> argparse.ArgumentParser:
     from sitl.hil import DEFAULT_LISTEN, SYSTEM_ID, COMPONENT_ID
-    p = _OneLineParser(prog="auv-sitl", description="Double-hull AUV plant (6-DOF, RK4) served over MAVLink "
+    p = Parser(prog="auv-sitl", description="Double-hull AUV plant (6-DOF, RK4) served over MAVLink "
                        "HIL: ODOMETRY out, HIL_ACTUATOR_CONTROLS in; lockstep by default.")
     p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="URL",
                    help=f"pymavlink connection string: udpin:HOST:PORT, udpout:HOST:PORT or /dev/TTY[,BAUD] "
@@ -146,7 +141,7 @@ def _fail(message: str, code: int = 2) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse(build_parser(), argv, name="sitl")
 
     from sitl.hil import HilConfig, HilServer, LinkError, open_link, physics_substeps
     if args.realtime and args.speedup is not None:

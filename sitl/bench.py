@@ -21,6 +21,8 @@ import numpy as np
 from sitl.integrate import Rk4
 from sitl.vehicle import load_vehicle
 
+from auv_common.cli import Parser, parse
+
 __all__ = ["rk4_steps_per_s", "derivatives_per_s", "main"]
 
 
@@ -66,11 +68,6 @@ def derivatives_per_s(seconds: float = 1.0) -> float:
             return n / (t - t0)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _seconds(s: str) -> float:
     try:
         v = float(s)
@@ -82,9 +79,9 @@ def _seconds(s: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = _Parser(prog="python -m sitl.bench", description="SITL plant benchmark (prints JSON).")
+    ap = Parser(prog="python -m sitl.bench", description="SITL plant benchmark (prints JSON).")
     ap.add_argument("--seconds", type=_seconds, default=3.0, help="wall time per figure, s (default 3)")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     out: dict = {"rk4_steps_per_s": round(rk4_steps_per_s(args.seconds), 1),
                  "rk4_steps_per_cpu_s": round(rk4_steps_per_s(min(args.seconds, 1.0), cpu=True), 1),
                  "derivatives_per_s": round(derivatives_per_s(min(args.seconds, 1.0)), 1)}

@@ -8,7 +8,7 @@
     re-send state(t_k) after a retry interval, so packet loss never changes the trajectory.
   - real time: integrate against the wall clock at the physics step, apply the latest command, zero
     thrust once the command is older than a timeout.
-- Frames are checked and built by the autopilot's own framer (``firmware_py.hal.mavframe``: ``struct`` and
+- Frames are checked and built by the autopilot's own framer (``auv_common.mavframe``: ``struct`` and
   ``fastcrc``, the CRC pymavlink itself uses) in preallocated buffers, so the exchange loop allocates
   nothing and both ends of the link read the wire the same way; the slow messages (HEARTBEAT, STATUSTEXT)
   go through pymavlink and share its sequence counter.
@@ -39,7 +39,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 import sitl  # noqa: F401  (sets MAVLINK20/MAVLINK_DIALECT before pymavlink is imported)
-from firmware_py.hal.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
+from auv_common.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["HilConfig", "HilCounters", "HilServer", "LinkError", "open_link", "UdpLink", "SerialLink",

@@ -22,6 +22,8 @@ import time
 import sitl  # noqa: F401  (MAVLink 2, common dialect)
 from pymavlink.dialects.v20 import common as mavlink
 
+from auv_common.cli import Parser, fail, parse
+
 __all__ = ["lockstep_exchanges_per_s"]
 
 
@@ -131,18 +133,14 @@ def lockstep_exchanges_per_s(seconds: float = 2.0, warmup_s: float = 0.3, pin: b
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
-    class _Parser(argparse.ArgumentParser):
-        def error(self, message: str):
-            self.exit(2, f"sitl.hil_bench: error: {message}\n")
-
-    p = _Parser(prog="python -m sitl.hil_bench", description="Lockstep exchanges per second against a "
+    p = Parser(prog="python -m sitl.hil_bench", description="Lockstep exchanges per second against a "
                 "minimal pymavlink peer (prints JSON).")
     p.add_argument("seconds", nargs="?", type=float, default=2.0, help="measuring time, s (default 2)")
     p.add_argument("--rate", type=float, default=50.0, help="server control rate, Hz (default 50)")
     p.add_argument("--no-pin", action="store_true", help="do not pin both processes to one CPU")
-    args = p.parse_args(argv)
+    args = parse(p, argv)
     if not args.seconds > 0.0:
-        p.error(f"seconds {args.seconds:g}: must be positive")
+        raise SystemExit(fail(p.prog, f"seconds {args.seconds:g}: must be positive"))
     try:
         rate = lockstep_exchanges_per_s(args.seconds, pin=not args.no_pin, rate_hz=args.rate)
     except RuntimeError as e:

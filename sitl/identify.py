@@ -30,8 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from sitl import paper, vehicle_file
-from sitl.linearize import _Parser, compare_paper, format_comparison, linearize, tf
+from sitl.linearize import compare_paper, format_comparison, linearize, tf
 from sitl.vehicle import DoubleHullAuv
+
+from auv_common.cli import Parser, parse
 
 __all__ = ["Assumptions", "solve_surge", "solve_heading", "solve_depth", "to_parameters", "derive", "check",
            "main"]
@@ -265,7 +267,7 @@ NOTES = {
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.identify``: derive, print the check table, optionally write the vehicle file."""
-    ap = _Parser(prog="python -m sitl.identify",
+    ap = Parser(prog="python -m sitl.identify",
                  description="Derive the vehicle parameters from the paper's linear models.")
     ap.add_argument("--write", nargs="?", const=str(vehicle_file.default_path()), default=None, metavar="PATH",
                     help="write the vehicle file (default: the packaged sitl/vehicles/double_hull.toml)")
@@ -273,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="check the packaged vehicle file instead (exit 1 if a printed number is off)")
     ap.add_argument("--digits", type=int, default=6, choices=range(4, 17), metavar="{4..16}",
                     help="significant digits of the derived entries (default 6)")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     if args.check:
         rows = check(vehicle_file.read())
         print(format_comparison(rows))

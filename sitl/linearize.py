@@ -22,6 +22,8 @@ import numpy as np
 
 from sitl.vehicle import INPUTS, STATES, DoubleHullAuv, VehicleFileError, load_vehicle
 
+from auv_common.cli import Parser, parse
+
 __all__ = ["linearize", "reduced_models", "compare_paper", "tf", "format_comparison", "main",
            "DEFAULT_DEPTH_M"]
 
@@ -239,11 +241,6 @@ def format_comparison(rows: list[dict]) -> str:
 
 
 # ---------------------------------------------------------------------------- CLI
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):            # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _finite_float(s: str) -> float:
     try:
         v = float(s)
@@ -256,13 +253,13 @@ def _finite_float(s: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.linearize``: print the Jacobians as JSON, or the comparison with the paper."""
-    ap = _Parser(prog="python -m sitl.linearize",
+    ap = Parser(prog="python -m sitl.linearize",
                  description="Numerical linearization of the SITL plant at nu0 = (u0, 0, 0, 0, 0, 0).")
     ap.add_argument("--u0", type=_finite_float, default=0.8, help="surge speed of the operating point, m/s")
     ap.add_argument("--vehicle", default=None, help="vehicle file (default: the packaged double_hull.toml)")
     ap.add_argument("--compare-paper", action="store_true",
                     help="print every number of eqs. (9)-(18) next to the model's (needs --u0 0.8)")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     try:
         auv = load_vehicle(args.vehicle)
     except VehicleFileError as e:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.child import ChildProcess
+from auv_common.child import ChildProcess
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "common")

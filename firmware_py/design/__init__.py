@@ -5,7 +5,7 @@
 - Checks the paper's acceptance: every loop stable, phase margin at least the paper's, infinite gain margin
   (or >= 20 dB), Ms < 2; every LQR closed-loop eigenvalue in the open left half plane.
 - Reports the same gains on the other model (the plant's linearization for a paper design, and back).
-- Writes the gains file the autopilot loads at start (``firmware_py/gains.py`` format).
+- Writes the gains file the autopilot loads at start (``firmware_py/config/gains.py`` format).
 
 Only this package imports python-control; the flight code reads the gains file and never designs.
 
@@ -153,7 +153,7 @@ def to_json(r: DesignResult) -> dict:
 # ----- gains file ------------------------------------------------------------------------------------
 
 def gains_document(r: DesignResult) -> dict:
-    """The gains file content (``firmware_py/gains.py`` format) with the design figures as extra keys."""
+    """The gains file content (``firmware_py/config/gains.py`` format) with the design figures as extra keys."""
     pid = {}
     for loop in LOOPS:
         d = r.pid[loop]
@@ -177,12 +177,12 @@ def gains_document(r: DesignResult) -> dict:
 
 def installed_gains_path() -> Path:
     """The packaged gains file the autopilot loads by default."""
-    return Path(__file__).resolve().parent.parent / "data" / "gains.toml"
+    return Path(__file__).resolve().parent.parent / "config" / "data" / "gains.toml"
 
 
 def write_gains(r: DesignResult, path) -> Path:
-    """Write the gains file through ``firmware_py.gains.save_gains`` (validated on the way out)."""
-    from firmware_py.gains import save_gains
+    """Write the gains file through ``firmware_py.config.gains.save_gains`` (validated on the way out)."""
+    from firmware_py.config.gains import save_gains
     path = Path(path)
     save_gains(gains_document(r), path)
     return path

@@ -1,7 +1,7 @@
 """python -m firmware_py.design: design the PID and LQR gains and write the gains file.
 
     python -m firmware_py.design                      # paper models -> ./gains.toml
-    python -m firmware_py.design --install            # ... -> the packaged firmware_py/data/gains.toml
+    python -m firmware_py.design --install            # ... -> the packaged firmware_py/config/data/gains.toml
     python -m firmware_py.design --from-sitl --out sitl-gains.toml
     python -m firmware_py.design --json --no-write    # the design document on stdout
     python -m firmware_py.design --report --plots figs
@@ -17,16 +17,13 @@ import math
 import sys
 from pathlib import Path
 
+from auv_common.cli import Parser, parse
+
 PROG = "python -m firmware_py.design"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):                 # one line, exit 2 (argparse would add the usage block)
-        self.exit(2, f"{PROG}: error: {message}\n")
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Offline PID and LQR gain design (python-control) for the AUV autopilot.")
+    p = Parser(prog=PROG, description="Offline PID and LQR gain design (python-control) for the AUV autopilot.")
     p.add_argument("--from-sitl", action="store_true",
                    help="design on the plant's linearization (sitl.linearize) instead of the paper's models")
     p.add_argument("--u0", type=float, default=None,
@@ -52,7 +49,7 @@ def _fail(msg: str, code: int = 2) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = parse(_parser(), argv)
     if args.u0 is not None:
         if not args.from_sitl:
             return _fail("--u0 needs --from-sitl (the paper's models are linearized at u0 = 0.8 m/s)")

@@ -33,10 +33,10 @@ import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from ..clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
-from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
-from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
-from .urls import DEFAULT_SIM_URL, LinkOpenError, check_url
+from firmware_py.runtime.clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
+from firmware_py.flight.topics import FAILSAFE_FAULT, FAILSAFE_PLANT
+from auv_common.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
+from auv_common.urls import DEFAULT_SIM_URL, LinkOpenError, check_url
 
 __all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL"]
 

@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.modes import Mode
-from firmware_py.params import ParamError
+from firmware_py.flight.modes import Mode
+from firmware_py.config.params import ParamError
 
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink
@@ -35,7 +35,7 @@ if TYPE_CHECKING:   # pragma: no cover
 __all__ = ["CommandHandler", "decode_mode", "MODE_NAMES", "MODE_STABILIZE", "MODE_ALT_HOLD", "MODE_AUTO",
            "MODE_GUIDED", "MODE_SURFACE", "MODE_POSHOLD", "MODE_MANUAL"]
 
-# ArduSub custom-mode numbers (firmware_py.modes)
+# ArduSub custom-mode numbers (firmware_py.flight.modes)
 MODE_STABILIZE = Mode.STABILIZE
 MODE_ALT_HOLD = Mode.ALT_HOLD
 MODE_AUTO = Mode.AUTO

@@ -43,9 +43,9 @@ from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.telemetry import Telemetry
 from firmware_py.mission.mission_file import MissionFileError, load_mission, save_mission
 from firmware_py.mission.store import MissionItemError, MissionStore
-from firmware_py.param_store import ParamStore
-from firmware_py.params import ParamDef, ParamTable
-from firmware_py.topics import FAILSAFE_GCS
+from firmware_py.config.param_store import ParamStore
+from firmware_py.config.params import ParamDef, ParamTable
+from firmware_py.flight.topics import FAILSAFE_GCS
 
 __all__ = ["GcsLink", "LinkError", "LinkStats", "LINK_PARAMS", "declare_link_params", "CAPABILITIES",
            "FS_CONTINUE", "FS_HOLD", "FS_SURFACE"]
@@ -495,7 +495,7 @@ class GcsLink:
     # --- mission hand-over to the core --------------------------------------------------------------------
     def _mission_changed(self, items) -> None:
         """MissionStore.on_change: the complete, validated mission goes to the core (items 1..N as waypoints)."""
-        from firmware_py.core import Waypoint
+        from firmware_py.flight.core import Waypoint
         self.core.set_mission([Waypoint(x=it.north_m, y=it.east_m, z=it.depth_m, radius_m=it.radius_m,
                                         hold_s=it.hold_s) for it in items])
         if self.mission_file is not None:

@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py import geo
+from auv_common import geo
 from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_LOCAL_NED, GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT,
                                        MissionItemError)
-from firmware_py.modes import Mode
+from firmware_py.flight.modes import Mode
 
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink

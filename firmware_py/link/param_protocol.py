@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.params import ParamError
+from firmware_py.config.params import ParamError
 
 if TYPE_CHECKING:   # pragma: no cover
     from firmware_py.link.gcs import GcsLink

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py import geo
+from auv_common import geo
 from firmware_py.link import fastpack as fp
 
 if TYPE_CHECKING:   # pragma: no cover

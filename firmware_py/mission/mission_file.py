@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from firmware_py.tomlfile import read_toml, write_atomic
+from auv_common.tomlfile import read_toml, write_atomic
 
 __all__ = ["MissionFileError", "save_mission", "load_mission", "FIELDS"]
 

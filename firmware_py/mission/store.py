@@ -33,7 +33,11 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from firmware_py import geo
+from auv_common import geo
+
+from auv_common.frames import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,  # noqa: F401
+                                FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES,
+                                MAV_CMD_NAV_WAYPOINT, SUPPORTED_FRAMES)
 
 __all__ = ["MissionItem", "MissionLimits", "MissionItemError", "MissionStore", "MAX_WAYPOINTS",
            "MAV_CMD_NAV_WAYPOINT", "FRAME_GLOBAL", "FRAME_LOCAL_NED", "FRAME_GLOBAL_RELATIVE_ALT",
@@ -41,16 +45,6 @@ __all__ = ["MissionItem", "MissionLimits", "MissionItemError", "MissionStore", "
 
 MAX_WAYPOINTS = 256          # the core's preallocated mission capacity (items 1..N); item 0 (home) comes on top
 
-# MAVLink enum values used here (common.xml); spelled out so the store does not import pymavlink.
-# The ground station's mission model (gcs/missions/model.py) takes its frame numbers from here.
-MAV_CMD_NAV_WAYPOINT = 16
-FRAME_GLOBAL = 0
-FRAME_LOCAL_NED = 1
-FRAME_GLOBAL_RELATIVE_ALT = 3
-FRAME_GLOBAL_INT = 5
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-GLOBAL_FRAMES = frozenset((FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT))
-SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 
 # MAV_MISSION_RESULT
 MAV_MISSION_ACCEPTED = 0

@@ -14,10 +14,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from firmware_py.geo import global_from_ned, ned_from_global
-from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
-                                       FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES,
-                                       MAV_CMD_NAV_WAYPOINT, SUPPORTED_FRAMES)
+from auv_common.geo import global_from_ned, ned_from_global
+from auv_common.frames import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT,
+                               FRAME_LOCAL_NED, GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT, SUPPORTED_FRAMES)
 
 __all__ = ["MissionItem", "Mission", "Home", "MissionFileError", "FRAME_GLOBAL", "FRAME_LOCAL_NED",
            "FRAME_GLOBAL_RELATIVE_ALT", "GLOBAL_FRAMES", "CMD_NAV_WAYPOINT", "frame_name"]

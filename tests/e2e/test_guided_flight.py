@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from firmware_py.geo import global_from_ned
+from auv_common.geo import global_from_ned
 from gcs.client import VehicleClient
 from tests.conftest import free_udp_port
 from tests.fwproc import firmware_args, sitl_args

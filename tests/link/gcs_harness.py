@@ -18,12 +18,12 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 from pymavlink import mavutil                        # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from firmware_py.core import AutopilotCore           # noqa: E402
-from firmware_py.gains import load_gains             # noqa: E402
+from firmware_py.flight.core import AutopilotCore           # noqa: E402
+from firmware_py.config.gains import load_gains             # noqa: E402
 from firmware_py.link.gcs import GcsLink             # noqa: E402
-from firmware_py.params import build_default_table   # noqa: E402
-from firmware_py.perf import Perf                    # noqa: E402
-from firmware_py.topics import Health                # noqa: E402
+from firmware_py.config.params import build_default_table   # noqa: E402
+from firmware_py.runtime.perf import Perf                    # noqa: E402
+from firmware_py.flight.topics import Health                # noqa: E402
 from tests.conftest import free_udp_port             # noqa: E402
 
 HOME = (38.40, -9.30)
@@ -195,7 +195,7 @@ def home_item() -> dict:
 
 
 def global_item(north: float, east: float, depth: float, **kw) -> dict:
-    from firmware_py.geo import global_from_ned
+    from auv_common.geo import global_from_ned
     lat, lon = global_from_ned(north, east, *HOME)
     d = dict(frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, x=round(lat * 1e7), y=round(lon * 1e7), z=-depth)
     d.update(kw)

@@ -10,7 +10,7 @@ import pytest
 import gcs  # noqa: F401
 from pymavlink import mavutil
 
-from firmware_py.geo import global_from_ned
+from auv_common.geo import global_from_ned
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import FRAME_LOCAL_NED, Home, load_mission, save_mission, table1_path
 from tests.conftest import PYTHON, Proc, free_udp_port

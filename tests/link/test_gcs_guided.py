@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from firmware_py.geo import global_from_ned
-from firmware_py.modes import Mode
+from auv_common.geo import global_from_ned
+from firmware_py.flight.modes import Mode
 from tests.link.gcs_harness import HOME, TABLE1, LinkBench, global_item, home_item, mavlink
 
 NAN = float("nan")

@@ -346,7 +346,7 @@ def test_item_reached_events_follow_the_core(bench):
 def test_qgc_wpl_file_uploaded_the_mavproxy_way(bench, tmp_path):
     """pymavlink's mavwp reads a QGC WPL 110 file (seq 0 home) and yields the items MAVProxy sends."""
     from pymavlink import mavwp
-    from firmware_py.geo import global_from_ned
+    from auv_common.geo import global_from_ned
     lines = ["QGC WPL 110", "0\t1\t0\t16\t0\t0\t0\t0\t38.4\t-9.3\t0\t1"]
     for i, (n, e, d) in enumerate(TABLE1, 1):
         lat, lon = global_from_ned(n, e, 38.40, -9.30)

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from firmware_py.geo import global_from_ned
+from auv_common.geo import global_from_ned
 from firmware_py.link.telemetry import PERF_NAMES, ned_velocity, pwm_from_command
-from firmware_py.topics import FAILSAFE_GCS
+from firmware_py.flight.topics import FAILSAFE_GCS
 from tests.link.gcs_harness import TABLE1, LinkBench, global_item, home_item, mavlink
 
 MSG = mavlink

@@ -13,15 +13,15 @@ import tracemalloc
 
 from pymavlink.dialects.v20 import common as mavlink  # conftest set MAVLINK20 first
 
-from firmware_py.clock import FakeClock
-from firmware_py.core import AutopilotCore, Mode, Waypoint
-from firmware_py.gains import load_gains
+from firmware_py.runtime.clock import FakeClock
+from firmware_py.flight.core import AutopilotCore, Mode, Waypoint
+from firmware_py.config.gains import load_gains
 from firmware_py.hal.sim import SimLink
-from firmware_py.params import build_default_table
-from firmware_py.perf import Perf, task_clock
-from firmware_py.process_params import declare_process_params
-from firmware_py.scheduler import Scheduler, Task
-from firmware_py.topics import Health
+from firmware_py.config.params import build_default_table
+from firmware_py.runtime.perf import Perf, task_clock
+from firmware_py.config.process_params import declare_process_params
+from firmware_py.runtime.scheduler import Scheduler, Task
+from firmware_py.flight.topics import Health
 from tests.fwproc import NAN21
 
 N_WARM = 200

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.child import ChildProcess
-from firmware_py.geo import global_from_ned
+from auv_common.child import ChildProcess
+from auv_common.geo import global_from_ned
 from tests.conftest import PYTHON, free_udp_port, wait_until
 from tests.fwproc import firmware_args, sitl_args
 

@@ -22,7 +22,7 @@ import time
 
 import pytest
 
-from firmware_py.geo import global_from_ned
+from auv_common.geo import global_from_ned
 from tests.conftest import free_udp_port, wait_until
 from tests.fwproc import firmware_args, sitl_args
 

@@ -18,7 +18,7 @@ import pytest
 
 from pymavlink import mavutil
 
-from firmware_py.bench_loop import cyclictest_args, parse_cyclictest
+from firmware_py.bench.loop import cyclictest_args, parse_cyclictest
 from gcs.client import VehicleClient
 from gcs.missions import load_mission, table1_path
 from gcs.missions.model import Home

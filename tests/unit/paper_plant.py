@@ -16,9 +16,9 @@ import functools
 import math
 from dataclasses import dataclass, field
 
-from firmware_py.core import AutopilotCore, Mode, Waypoint
-from firmware_py.gains import load_gains
-from firmware_py.params import build_default_table
+from firmware_py.flight.core import AutopilotCore, Mode, Waypoint
+from firmware_py.config.gains import load_gains
+from firmware_py.config.params import build_default_table
 
 TABLE1 = (Waypoint(10, 20, 10), Waypoint(40, 20, 20), Waypoint(50, 50, 10), Waypoint(80, 60, 0))
 DT = 0.02                 # control period, s (the process default: 50 Hz)

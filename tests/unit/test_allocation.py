@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.allocation.allocator import Allocator, exp_law, mix_pair
-from firmware_py.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
+from firmware_py.flight.allocation.allocator import Allocator, exp_law, mix_pair
+from firmware_py.flight.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
 
 A, B = 0.9, 0.5
 

@@ -7,8 +7,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from firmware_py.bench import PlainNumpyCore, _make, fly
-from firmware_py.core import AutopilotCore
+from firmware_py.bench.suite import PlainNumpyCore, _make, fly
+from firmware_py.flight.core import AutopilotCore
 from tests.conftest import PYTHON, REPO
 
 

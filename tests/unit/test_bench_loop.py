@@ -5,9 +5,9 @@ import shutil
 
 import pytest
 
-from firmware_py.bench_loop import (_merge_cyclictest, _merge_loop, cyclictest_args, format_table, parse_cyclictest,
+from firmware_py.bench.loop import (_merge_cyclictest, _merge_loop, cyclictest_args, format_table, parse_cyclictest,
                                     targets)
-from firmware_py.perf import WAKE_BINS_PER_DECADE, Histogram
+from firmware_py.runtime.perf import WAKE_BINS_PER_DECADE, Histogram
 
 
 def cyclictest_output(hist: dict[int, int], overflow: int = 0, max_us: int = 0) -> str:

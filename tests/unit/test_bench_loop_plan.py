@@ -1,7 +1,7 @@
 """How long the loop benchmark runs each rate: issue 6's 100 Hz target is "0 missed deadlines in 60 s"."""
 from __future__ import annotations
 
-from firmware_py.bench_loop import LOOP_PIECE_S, loop_plan, targets
+from firmware_py.bench.loop import LOOP_PIECE_S, loop_plan, targets
 
 
 def test_full_run_gives_100_hz_60_s_and_every_rate_at_least_20_s():

@@ -4,7 +4,7 @@ from __future__ import annotations
 import signal
 import sys
 
-from firmware_py.child import ChildProcess
+from auv_common.child import ChildProcess
 from tests.conftest import wait_until
 
 

@@ -7,7 +7,7 @@ import tracemalloc
 
 import pytest
 
-from firmware_py.clock import (STAMP_BACKWARDS, STAMP_DUPLICATE, STAMP_NEW, FakeClock, LockstepClock,
+from firmware_py.runtime.clock import (STAMP_BACKWARDS, STAMP_DUPLICATE, STAMP_NEW, FakeClock, LockstepClock,
                                MonotonicClock, SpinLead, realtime_setup)
 
 

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.core import AutopilotCore, Mode, Waypoint
-from firmware_py.gains import load_gains
-from firmware_py.params import ParamError, build_default_table
+from firmware_py.flight.core import AutopilotCore, Mode, Waypoint
+from firmware_py.config.gains import load_gains
+from firmware_py.config.params import ParamError, build_default_table
 
 TABLE1 = [Waypoint(10, 20, 10), Waypoint(40, 20, 20), Waypoint(50, 50, 10), Waypoint(80, 60, 0)]
 

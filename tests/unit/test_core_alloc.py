@@ -13,17 +13,17 @@ peak does not count that bounded reserve, and keeps the tuple, list and dict fre
 they get), so that a tuple, list or dict made in the step has to come from the allocator and shows in the
 peak, as arrays, ints beyond the small-int cache and exceptions always do. No collection may run in between
 (it would empty the float free list again). The replay loop's own cost is measured the same way with a no-op
-step and subtracted. The harness is ``firmware_py.bench.traced_bytes``, the one the benchmark reports with.
+step and subtracted. The harness is ``firmware_py.bench.suite.traced_bytes``, the one the benchmark reports with.
 """
 from __future__ import annotations
 
 import pytest
 
-from firmware_py.bench import traced_bytes
-from firmware_py.core import AutopilotCore, Mode
-from firmware_py.gains import load_gains
-from firmware_py.params import build_default_table
-from firmware_py.topics import VehicleState
+from firmware_py.bench.suite import traced_bytes
+from firmware_py.flight.core import AutopilotCore, Mode
+from firmware_py.config.gains import load_gains
+from firmware_py.config.params import build_default_table
+from firmware_py.flight.topics import VehicleState
 from tests.unit.paper_plant import TABLE1, fly_table1
 
 WARMUP = 100

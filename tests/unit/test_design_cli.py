@@ -15,7 +15,7 @@ import pytest
 from firmware_py import design
 from firmware_py.design.__main__ import main
 from firmware_py.design.pid import LOOPS, PAPER_PHASE_MARGIN_DEG, LoopSpec
-from firmware_py.gains import default_gains_path, load_gains
+from firmware_py.config.gains import default_gains_path, load_gains
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

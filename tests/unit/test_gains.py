@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from firmware_py.gains import (LON_INPUTS, LON_STATES, PID_LOOPS, Gains, GainsError, PidGains,
+from firmware_py.config.gains import (LON_INPUTS, LON_STATES, PID_LOOPS, Gains, GainsError, PidGains,
                                default_gains_path, load_gains, save_gains, to_dict)
 
 
@@ -100,7 +100,7 @@ def test_invalid_files_give_one_line_errors_naming_file_and_key(tmp_path, mutate
     d = _broken(mutate)
     p = tmp_path / "bad.toml"
     # write without validation, as another tool might
-    from firmware_py.gains import _dumps
+    from firmware_py.config.gains import _dumps
     p.write_text(_dumps(d))
     with pytest.raises(GainsError) as e:
         load_gains(p)

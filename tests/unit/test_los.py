@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from firmware_py.guidance.los import (G_HOLD, Guidance, accepted, diving_los, los_heading, speed_law,
+from firmware_py.flight.guidance.los import (G_HOLD, Guidance, accepted, diving_los, los_heading, speed_law,
                                       wrap_pi)
-from firmware_py.topics import GuidanceSetpoint, VehicleState
+from firmware_py.flight.topics import GuidanceSetpoint, VehicleState
 
 DEG = math.pi / 180.0
 

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.control.lqr import LqrController
-from firmware_py.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
+from firmware_py.flight.control.lqr import LqrController
+from firmware_py.flight.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
 
 DEG = math.pi / 180.0
 

@@ -11,7 +11,7 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 import pytest  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from firmware_py.hal.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter  # noqa: E402
+from auv_common.mavframe import PAYLOAD_OFFSET, Framer, FrameWriter  # noqa: E402
 
 NAN21 = [math.nan] * 21
 

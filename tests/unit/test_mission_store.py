@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from firmware_py import geo
+from auv_common import geo
 from firmware_py.mission import store as ms
 from firmware_py.mission.store import MissionItemError, MissionLimits, MissionStore
 

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from firmware_py.geo import global_from_ned, ned_from_global
+from auv_common.geo import global_from_ned, ned_from_global
 from gcs.missions import (FRAME_GLOBAL_RELATIVE_ALT, FRAME_LOCAL_NED, Home, Mission, MissionFileError, MissionItem,
                           load_mission, save_mission, table1_path)
 from sitl import paper

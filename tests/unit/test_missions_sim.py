@@ -1,12 +1,12 @@
 """``auv-sim``'s choices before it starts anything: the pace and the CPU of the plant and the autopilot
-(``firmware_py.cpu``, shared with the loop benchmark)."""
+(``auv_common.cpu``, shared with the loop benchmark)."""
 from __future__ import annotations
 
 import time
 
 import pytest
 
-from firmware_py.cpu import allowed_cpus, idle_ticks, idlest_of
+from auv_common.cpu import allowed_cpus, idle_ticks, idlest_of
 from gcs import sim
 from tests.conftest import PYTHON, wait_until
 

@@ -15,7 +15,7 @@ import pytest
 import gcs  # noqa: F401
 from pymavlink import mavutil
 
-from firmware_py.geo import global_from_ned
+from auv_common.geo import global_from_ned
 from gcs.plot import plot_tlogs
 from gcs.summary import conclusions, load_flight, summarize
 from gcs.tlog import CSV_COLUMNS, Recorder, TlogWriter, read_tlog
@@ -224,3 +224,16 @@ def test_loop_rate_is_judged_on_the_vehicle_clock_and_the_pace_against_the_wall(
     assert loop["rate_hz"] == pytest.approx(rate_hz, rel=2e-3)
     assert loop["realtime_factor"] == pytest.approx(pace, rel=1e-3)
     assert loop["ticks_per_wall_s"] == 2000.0 and loop["overruns"] == 3.0 and loop["wake_p99_us"] is None
+
+
+def test_loop_rate_is_judged_over_the_mission_not_the_idle_start():
+    """Before the mission the lockstep loop idles and reports LOOP_HZ 0; a slow start under CPU load once
+    made those zeros the median (ticks_per_wall_s 0.0 for a 127x flight)."""
+    from gcs.summary import Flight, _loop
+    fl = Flight(path="x")
+    fl.t = np.arange(0.0, 30.0, 0.02)
+    fl.t_wall = fl.t / 100.0
+    fl.loop = {"LOOP_HZ": [(0.5, 0.0), (1.5, 0.0), (2.5, 0.0), (3.5, 0.0), (10.0, 5000.0), (20.0, 5000.0)]}
+    loop = _loop(fl, 5.0, 25.0)
+    assert loop["ticks_per_wall_s"] == 5000.0
+    assert loop["realtime_factor"] == pytest.approx(100.0, rel=1e-3)

@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-from firmware_py.param_store import ParamStore, check_store_path
-from firmware_py.params import ParamError, ParamTable
+from firmware_py.config.param_store import ParamStore, check_store_path
+from firmware_py.config.params import ParamError, ParamTable
 from tests.unit.test_params import small_table
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.gains import load_gains
-from firmware_py.params import (CORE_PARAMS, NAME_MAX, PID_PARAM_MAP, ParamDef, ParamError, ParamTable,
+from firmware_py.config.gains import load_gains
+from firmware_py.config.params import (CORE_PARAMS, NAME_MAX, PID_PARAM_MAP, ParamDef, ParamError, ParamTable,
                                 build_default_table)
 
 

@@ -7,7 +7,7 @@ import tracemalloc
 
 import pytest
 
-from firmware_py.perf import Histogram, Perf, TaskStats
+from firmware_py.runtime.perf import Histogram, Perf, TaskStats
 
 
 def test_histogram_bins_and_percentiles_bracket_the_truth():
@@ -183,9 +183,9 @@ def test_task_clock_bills_work_not_time_off_the_cpu():
     # a task that is off the CPU (here sleeping, as when preempted by another process) does not overrun its
     # budget; one that computes as long does
     import time
-    from firmware_py.clock import FakeClock
-    from firmware_py.perf import task_clock
-    from firmware_py.scheduler import Scheduler, Task
+    from firmware_py.runtime.clock import FakeClock
+    from firmware_py.runtime.perf import task_clock
+    from firmware_py.runtime.scheduler import Scheduler, Task
 
     def off_cpu(dt_s):
         time.sleep(0.03)

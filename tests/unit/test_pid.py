@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from firmware_py.control.pid import Pid, PidController
-from firmware_py.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
+from firmware_py.flight.control.pid import Pid, PidController
+from firmware_py.flight.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
 
 DEG = math.pi / 180.0
 

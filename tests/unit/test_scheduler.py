@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from firmware_py.clock import FakeClock
-from firmware_py.perf import Perf
-from firmware_py.scheduler import Scheduler, Task
+from firmware_py.runtime.clock import FakeClock
+from firmware_py.runtime.perf import Perf
+from firmware_py.runtime.scheduler import Scheduler, Task
 
 T = 0.02  # 50 Hz
 

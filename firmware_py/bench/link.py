@@ -1,4 +1,4 @@
-"""Cost of the ground-station link inside the loop process: ``python -m firmware_py.link.bench [--json]``.
+"""Cost of the ground-station link inside the loop process: ``python -m firmware_py.bench.link [--json]``.
 
 - ``idle_update_us``: one ``GcsLink.update`` with nothing received and nothing due (the common case at the loop
   rate), median of 9 batches (``idle_update_us_min``: the fastest batch, what the code costs on an idle CPU)
@@ -11,19 +11,20 @@ the kernel when its buffer is full, as they are when no ground station listens).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import socket
 import statistics
 import sys
 import time
 
-from firmware_py.core import AutopilotCore
-from firmware_py.gains import load_gains
+from firmware_py.flight.core import AutopilotCore
+from firmware_py.config.gains import load_gains
 from firmware_py.link.gcs import GcsLink
-from firmware_py.params import build_default_table
-from firmware_py.perf import Perf
-from firmware_py.topics import Health
+from firmware_py.config.params import build_default_table
+from firmware_py.runtime.perf import Perf
+from firmware_py.flight.topics import Health
+
+from auv_common.cli import Parser, parse
 
 __all__ = ["run", "main"]
 
@@ -95,9 +96,9 @@ def run(n_idle: int = 20000, seconds: int = 60) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m firmware_py.link.bench", description=__doc__.splitlines()[0])
+    p = Parser(prog="python -m firmware_py.bench.link", description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    args = p.parse_args(argv)
+    args = parse(p, argv)
     r = run()
     if args.json:
         print(json.dumps(r))

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from firmware_py.guidance.los import wrap_pi
-from firmware_py.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
+from firmware_py.flight.guidance.los import wrap_pi
+from firmware_py.flight.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
 
 __all__ = ["LqrController"]
 

@@ -28,8 +28,8 @@ import os
 from pathlib import Path
 from typing import Iterable
 
-from firmware_py.params import ParamError, ParamTable
-from firmware_py.tomlfile import write_atomic
+from firmware_py.config.params import ParamError, ParamTable
+from auv_common.tomlfile import write_atomic
 
 __all__ = ["ParamStore", "check_store_path"]
 

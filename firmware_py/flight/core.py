@@ -5,7 +5,7 @@
   writes ``core.setpoint``, ``core.wrench``, ``core.status`` and ``core.out`` in place.
 - Flight modes numbered as ArduSub numbers them (``Mode``); arming; the mission (local NED ``Waypoint``s);
   controller selection (``CTL_TYPE`` or ``set_controller``), bumpless, on the slow path.
-- Parameters come from a ``ParamTable`` (``firmware_py.params.build_default_table``); every change is
+- Parameters come from a ``ParamTable`` (``firmware_py.config.params.build_default_table``); every change is
   applied on the slow path (``on_change``), the step reads plain attributes.
 
 Mission numbering: the MAVLink mission's item 0 is home and is not a waypoint here. The link passes
@@ -26,14 +26,14 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from firmware_py.allocation.allocator import Allocator
-from firmware_py.control.lqr import LqrController
-from firmware_py.control.pid import PidController
-from firmware_py.gains import Gains
-from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance, wrap_pi
-from firmware_py.modes import Mode
-from firmware_py.params import PID_PARAM_MAP, ParamTable
-from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, ThrusterSetpoint, VehicleState,
+from firmware_py.flight.allocation.allocator import Allocator
+from firmware_py.flight.control.lqr import LqrController
+from firmware_py.flight.control.pid import PidController
+from firmware_py.config.gains import Gains
+from firmware_py.flight.guidance.los import MAX_WAYPOINTS, Guidance, wrap_pi
+from firmware_py.flight.modes import Mode
+from firmware_py.config.params import PID_PARAM_MAP, ParamTable
+from firmware_py.flight.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, ThrusterSetpoint, VehicleState,
                                 WrenchSetpoint)
 
 __all__ = ["AutopilotCore", "Mode", "Waypoint", "MAX_WAYPOINTS", "CONTROLLERS"]

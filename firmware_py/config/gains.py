@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_py.tomlfile import read_toml
+from auv_common.tomlfile import read_toml
 
 __all__ = ["Gains", "PidGains", "GainsError", "load_gains", "save_gains", "default_gains_path",
            "LON_STATES", "LON_INPUTS", "LAT_STATES", "LAT_INPUTS", "PID_LOOPS", "SOURCES", "FORMAT_VERSION"]
@@ -80,7 +80,7 @@ class Gains:
 
 
 def default_gains_path() -> Path:
-    return Path(str(resources.files("firmware_py").joinpath("data/gains.toml")))
+    return Path(str(resources.files("firmware_py.config").joinpath("data/gains.toml")))
 
 
 def load_gains(path=None) -> Gains:
@@ -229,7 +229,7 @@ def _key(k: str) -> str:
 
 
 def _dumps(doc: dict) -> str:
-    lines: list[str] = ["# Gains for the auv-autopilot core (u = -K x for the LQR; see firmware_py/gains.py)"]
+    lines: list[str] = ["# Gains for the auv-autopilot core (u = -K x for the LQR; see firmware_py/config/gains.py)"]
 
     def table(prefix: str, t: dict) -> None:
         scalars = [(k, v) for k, v in t.items() if not isinstance(v, dict)]

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from firmware_py.topics import GuidanceSetpoint, VehicleState
+from firmware_py.flight.topics import GuidanceSetpoint, VehicleState
 
 __all__ = ["los_heading", "speed_law", "diving_los", "accepted", "wrap_pi", "Guidance", "MAX_WAYPOINTS"]
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
 
-from firmware_py.tomlfile import read_toml
+from auv_common.tomlfile import read_toml
 
 __all__ = ["ParamDef", "ParamError", "ParamTable", "build_default_table", "CORE_PARAMS", "PID_PARAM_MAP",
            "NAME_MAX"]
@@ -330,12 +330,12 @@ def build_default_table(gains=None) -> ParamTable:
 
     Parameters
     ----------
-    gains : firmware_py.gains.Gains, optional
+    gains : firmware_py.config.gains.Gains, optional
         Its PID gains become the defaults of the ``PID_*`` parameters (the gains file is the first layer:
         defaults <- gains file <- parameter file <- command line); None: the packaged gains file.
     """
     if gains is None:
-        from firmware_py.gains import load_gains
+        from firmware_py.config.gains import load_gains
         gains = load_gains()
     defs = list(CORE_PARAMS)
     if gains is not None:

@@ -24,7 +24,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Callable
 
-from .perf import Perf, TaskStats
+from firmware_py.runtime.perf import Perf, TaskStats
 
 __all__ = ["Task", "Scheduler"]
 

@@ -10,7 +10,7 @@ The TOML file spells them ``[LOOP] RATE = 50``, ``[PLANT] TIMEOUT = 1.0`` and so
 """
 from __future__ import annotations
 
-from .params import ParamDef, ParamTable
+from firmware_py.config.params import ParamDef, ParamTable
 
 __all__ = ["PROCESS_PARAMS", "declare_process_params"]
 

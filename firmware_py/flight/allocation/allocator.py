@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from firmware_py.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
+from firmware_py.flight.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
 
 __all__ = ["Allocator", "exp_law", "mix_pair"]
 

@@ -21,7 +21,7 @@ and is skipped whole (its CRC cannot be checked without its CRC_EXTRA).
 from __future__ import annotations
 
 
-import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
+import auv_common  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
 from fastcrc import crc16
 from pymavlink.dialects.v20 import common as mavlink
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from firmware_py.guidance.los import wrap_pi
-from firmware_py.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
+from firmware_py.flight.guidance.los import wrap_pi
+from firmware_py.flight.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, WrenchSetpoint
 
 __all__ = ["Pid", "PidController"]
 

@@ -8,13 +8,12 @@ Prints figures, asserts nothing. With no part flag every part runs.
   allocates (tracemalloc over a replay, as in tests/unit/test_core_alloc.py) and the garbage collections seen.
   The core flies the paper's Table 1 against the paper's own linear models (eqs. 9, 11, 15 with the Euler
   kinematics), the mission restarting after 30 s of station keeping; only ``core.step`` is timed.
-- ``loop``, ``lockstep``, ``plant``: the process parts, from ``firmware_py.bench_loop``.
+- ``loop``, ``lockstep``, ``plant``: the process parts, from ``firmware_py.bench.loop``.
 
 Targets (issue 3 section 7): <= 10 us median per full step, >= 2x faster than the plain numpy step, 0 bytes.
 """
 from __future__ import annotations
 
-import argparse
 import gc
 import json
 import math
@@ -25,10 +24,12 @@ import tracemalloc
 
 import numpy as np
 
-from firmware_py.core import AutopilotCore, Mode, Waypoint
-from firmware_py.gains import load_gains
-from firmware_py.guidance.los import G_MISSION, wrap_pi
-from firmware_py.params import build_default_table
+from firmware_py.flight.core import AutopilotCore, Mode, Waypoint
+from firmware_py.config.gains import load_gains
+from firmware_py.flight.guidance.los import G_MISSION, wrap_pi
+from firmware_py.config.params import build_default_table
+
+from auv_common.cli import Parser, fail, parse
 
 __all__ = ["PlainNumpyCore", "core_part", "core_targets", "main", "PARTS"]
 
@@ -443,21 +444,16 @@ def _format_core(res: dict) -> str:
 PARTS = ("core", "loop", "lockstep", "plant")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"python -m firmware_py.bench: error: {message}\n")
-
-
 def main(argv: list[str] | None = None) -> int:
-    ap = _Parser(prog="python -m firmware_py.bench", description="Benchmarks of the autopilot (figures only).")
+    ap = Parser(prog="python -m firmware_py.bench", description="Benchmarks of the autopilot (figures only).")
     for part in PARTS:
         ap.add_argument(f"--{part}", action="store_true", help=f"run the {part} part")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--quick", action="store_true", help="every part briefly")
     ap.add_argument("--steps", type=int, default=None, help="core steps per variant (default 100000)")
-    args = ap.parse_args(argv)
+    args = parse(ap, argv)
     if args.steps is not None and args.steps < 1000:
-        ap.error(f"--steps {args.steps}: at least 1000")
+        raise SystemExit(fail(ap.prog, f"--steps {args.steps}: at least 1000"))
     parts = [p for p in PARTS if getattr(args, p)] or list(PARTS)
     res: dict = {}
     text = []
@@ -472,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         text.append(_format_core(core))
     others = tuple(p for p in parts if p != "core")
     if others:
-        from firmware_py import bench_loop
+        from firmware_py.bench import loop as bench_loop
         loop = bench_loop.run_parts(others, quick=args.quick)
         res.update(loop)
         targets += bench_loop.targets(loop)
