@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
-from firmware_py.child import ChildProcess
-from firmware_py.cpu import allowed_cpus, idlest_cpu
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.child import ChildProcess
+from auv_common.cpu import allowed_cpus, idlest_cpu
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -149,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+SENSOR_PRESETS = ("ideal", "typical", "poor")   # auv-sitl --sensors; a file's entries are checked by auv-sitl
+
+
 def _parse_home(text: str) -> Home:
     try:
         lat, lon = (float(v) for v in text.split(","))
@@ -176,12 +179,8 @@ def _validate(a) -> None:
         a.speedup = 1.0 if a.no_mission else 0.0
     if a.nav == "ekf" and a.sensors is None:
         a.sensors = "typical"
-    if a.sensors is not None:
-        from sitl.sensors import SensorFileError, load as load_sensors
-        try:
-            load_sensors(a.sensors)
-        except SensorFileError as e:
-            raise UsageError(str(e)) from None
+    if a.sensors is not None and a.sensors not in SENSOR_PRESETS and not Path(a.sensors).is_file():
+        raise UsageError(f"--sensors {a.sensors}: neither a preset ({', '.join(SENSOR_PRESETS)}) nor a file")
     if a.seed < 0:
         raise UsageError(f"--seed {a.seed}: must be >= 0")
     if not 1 <= a.gcs_port <= 65535:

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 import sitl  # noqa: F401  (MAVLINK20 before pymavlink)
-from firmware_py.geo import global_from_ned
-from firmware_py.hal.mavframe import PAYLOAD_OFFSET, FrameWriter
+from auv_common.geo import global_from_ned
+from auv_common.mavframe import PAYLOAD_OFFSET, FrameWriter
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["SensorFileError", "Entry", "SCHEMA", "PRESETS", "SensorSpec", "preset_path", "read", "parse", "load",

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import math
 
-from firmware_py.geo import ned_from_global
+from auv_common.geo import ned_from_global
 from firmware_py.nav.ekf import ErrorStateEkf, chi2_gate
-from firmware_py.params import ParamDef, ParamTable
-from firmware_py.topics import VehicleState
+from firmware_py.config.params import ParamDef, ParamTable
+from firmware_py.flight.topics import VehicleState
 
 __all__ = ["NAV_PARAMS", "declare_nav_params", "Navigator", "NAV_TRUTH", "NAV_EKF", "NAV_FS_CONTINUE",
            "NAV_FS_HOLD", "NAV_FS_SURFACE"]

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from firmware_py.hal.mavframe import Framer
+from auv_common.mavframe import Framer
 from firmware_py.nav.messages import dispatch
 from firmware_py.nav.navigator import Navigator, declare_nav_params
-from firmware_py.params import ParamTable
+from firmware_py.config.params import ParamTable
 from sitl.integrate import Rk4
 from sitl.sensors import SensorSuite, load, parse, preset_path
 from sitl.vehicle import load_vehicle

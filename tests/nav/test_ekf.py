@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from firmware_py.bench_nav import _filter, _inputs, _sequence, _traced
+from firmware_py.bench.nav import _filter, _inputs, _sequence, _traced
 from firmware_py.nav.ekf import ErrorStateEkf, chi2_gate
 from sitl.sensors import load
 from sitl.vehicle import load_vehicle

@@ -7,7 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from firmware_py.geo import ned_from_global
+from auv_common.geo import ned_from_global
 from sitl.integrate import Rk4
 from sitl.sensors import PRESETS, SensorFileError, SensorSuite, load, parse, preset_path
 from sitl.vehicle import load_vehicle
