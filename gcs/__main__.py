@@ -383,13 +383,20 @@ def _log(a, c: VehicleClient) -> int:
 
 
 def _plot(a) -> int:
-    from gcs.plot import plot_tlogs
+    from gcs.plot import plot_flights
+    from gcs.summary import load_flight, nav_error
     try:
-        out = plot_tlogs(a.tlogs, a.out, labels=a.labels.split(",") if a.labels else None, mission=a.mission_obj)
+        flights = [load_flight(p) for p in a.tlogs]
+        out = plot_flights(flights, a.out, labels=a.labels.split(",") if a.labels else None, mission=a.mission_obj)
     except (OSError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {out}")
+    for f in flights:                 # flown on the filter: the plot is the truth (SIM_STATE); the estimate's error
+        n = nav_error(f)
+        if n and n.get("samples"):
+            print(f"{f.label}: judged from the truth; navigation error horizontal RMS {n['horizontal_rms_m']:.3f} m, "
+                  f"max {n['horizontal_max_m']:.3f} m; depth RMS {n['depth_rms_m']:.3f} m, max {n['depth_max_m']:.3f} m")
     return 0
 
 

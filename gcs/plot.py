@@ -69,6 +69,9 @@ def plot_flights(flights: list[Flight], out: str | Path, labels=None, title: str
         line, = ax_v.plot(p[:, 0], p[:, 2], ls, lw=1.3, label=label)
         c = line.get_color()
         ax_h.plot(p[:, 1], p[:, 0], ls, color=c, lw=1.3, label=label)
+        if f.est_pos is not None:      # flown on the filter: pos is the truth, the estimate thin beside it
+            q = f.est_pos[keep]
+            ax_h.plot(q[:, 1], q[:, 0], ":", color=c, lw=0.8, label=f"{label} (estimate)")
         ax_e.plot(t, p[:, 1], ls, color=c, lw=1.3, label=label)
         ax_d.plot(t, p[:, 2], ls, color=c, lw=1.3, label=label)
         for seq, tr in f.reached:

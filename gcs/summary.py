@@ -49,7 +49,7 @@ from pymavlink import mavutil
 from auv_common.geo import ned_from_global
 from gcs.tlog import read_tlog, vehicle_time_ms
 
-__all__ = ["Flight", "load_flight", "summarize", "conclusions", "LIMITS", "LOOP_NAMES"]
+__all__ = ["Flight", "load_flight", "summarize", "conclusions", "nav_error", "LIMITS", "LOOP_NAMES"]
 
 mavlink = mavutil.mavlink
 
@@ -282,6 +282,14 @@ def summarize(fl: Flight) -> dict:
         out["navigation"] = _nav_error(fl, start, end)
     out["checks"] = _checks(out, order, n)
     return out
+
+
+def nav_error(fl: Flight) -> dict | None:
+    """The ``navigation`` entry of a flight flown on the filter (None when the log holds no truth)."""
+    if fl.est_pos is None:
+        return None
+    start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
+    return _nav_error(fl, start, fl.end_s)
 
 
 def _nav_error(fl: Flight, start: float, end: float) -> dict:

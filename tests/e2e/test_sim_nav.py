@@ -64,3 +64,14 @@ def test_the_tlog_holds_estimate_and_truth_and_the_estimate_is_not_the_truth(nav
     dz = [abs(e[2] - z) for e, _, z in pairs]
     assert max(dn) > 0.05 and max(dn) < 5.0         # a real estimate: close to the truth, never equal to it
     assert max(dz) < 0.1
+
+
+def test_auv_gcs_plot_judges_from_the_truth_and_reports_the_navigation_error(nav_sim, tmp_path):
+    import subprocess
+    r = subprocess.run([PYTHON, "-m", "gcs", "plot", str(nav_sim["dir"] / "flight-pid.tlog"), "--out",
+                        str(tmp_path / "fig.png")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "fig.png").stat().st_size > 10_000
+    line = next(ln for ln in r.stdout.splitlines() if "navigation error" in ln)
+    rms = nav_sim["summary"]["pid"]["navigation"]["horizontal_rms_m"]
+    assert "judged from the truth" in line and f"horizontal RMS {rms:.3f} m" in line

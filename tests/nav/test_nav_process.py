@@ -107,3 +107,32 @@ def _try_arm(gcs) -> bool:
         return True
     except LinkError:
         return False
+
+
+def test_a_dvl_on_the_ground_station_link_feeds_the_filter(spawn, tmp_path):
+    """A companion computer's DVL driver (VISION_SPEED_ESTIMATE on the GCS link, as BlueOS sends it): the plant's
+    own DVL cut for the whole run, the filter takes the messages and gates a wild one."""
+    sensors = tmp_path / "no_dvl.toml"
+    sensors.write_text(preset_path("typical").read_text().replace("dropouts = []", "dropouts = [[0.0, 10000.0]]"))
+    gcs, fw = _vehicle(spawn, tmp_path, ("--sensors", str(sensors)), ("--param", "NAV_ALIGN_TIME=0.5"))
+    try:
+        gcs.wait("ESTIMATOR_STATUS", 5.0, "aligned", cond=lambda m: m.flags & mavlink.ESTIMATOR_ATTITUDE)
+        assert gcs.wait("ESTIMATOR_STATUS", 3.0, "ESTIMATOR_STATUS").vel_ratio == 0.0     # no DVL yet
+
+        def send(u):
+            gcs.conn.mav.vision_speed_estimate_send(0, u, 0.0, 0.0, [1e-4] + [0.0] * 8, 0)
+
+        def ratio_after(u, ok):
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end:
+                send(u)
+                st = gcs.wait("ESTIMATOR_STATUS", 1.0, "ESTIMATOR_STATUS")
+                if ok(st.vel_ratio):
+                    return st.vel_ratio
+            return None
+        assert ratio_after(0.0, lambda r: 0.0 < r < 1.0) is not None        # at rest: consistent, taken
+        assert ratio_after(5.0, lambda r: r > 1.0) is not None              # 5 m/s while still: gated out
+        lp = gcs.wait("LOCAL_POSITION_NED", 2.0, "LOCAL_POSITION_NED")
+        assert abs(lp.vx) < 0.2                                             # and the estimate did not follow
+    finally:
+        gcs.close()
