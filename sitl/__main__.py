@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "preset (ideal, typical, poor) or a sensor file (TOML, docs/navigation.md); default: none")
     p.add_argument("--seed", type=_int_in("--seed", 0, 2**63 - 1), default=None, metavar="N",
                    help="seed of the sensor errors (with --sensors; default 0)")
+    p.add_argument("--sensor", action="append", default=[], metavar="NAME=VALUE",
+                   help="replace one figure of the sensor file by name, e.g. imu.gyro_noise=1e-4 (with --sensors; "
+                        "repeatable)")
     p.add_argument("--quiet", action="store_true", help="no 'waiting for ...' lines on stderr")
     return p
 
@@ -170,10 +173,21 @@ def main(argv: list[str] | None = None) -> int:
     suite = None
     if args.seed is not None and args.sensors is None:
         return _fail("--seed applies with --sensors only")
+    if args.sensor and args.sensors is None:
+        return _fail("--sensor applies with --sensors only")
     if args.sensors is not None:
-        from sitl.sensors import SensorFileError, SensorSuite, load as load_sensors
+        from sitl.sensors import SensorFileError, SensorSuite, load as load_sensors, with_figures
+        figures = {}
+        for item in args.sensor:
+            name, sep, value = item.partition("=")
+            try:
+                if not sep:
+                    raise ValueError
+                figures[name.strip()] = float(value)
+            except ValueError:
+                return _fail(f"--sensor {item!r}: expected NAME=VALUE with a number, e.g. imu.gyro_noise=1e-4")
         try:
-            spec = load_sensors(args.sensors)
+            spec = with_figures(load_sensors(args.sensors), figures)
         except SensorFileError as e:
             return _fail(str(e))
         period_us, substeps, _dt = physics_substeps(args.rate, args.substeps)

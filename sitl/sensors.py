@@ -36,7 +36,7 @@ from auv_common.mavframe import PAYLOAD_OFFSET, FrameWriter
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["SensorFileError", "Entry", "SCHEMA", "PRESETS", "SensorSpec", "preset_path", "read", "parse", "load",
-           "SensorSuite", "HIL_SENSOR", "HIL_GPS", "VISION_SPEED"]
+           "SensorSuite", "with_figures", "HIL_SENSOR", "HIL_GPS", "VISION_SPEED"]
 
 
 class SensorFileError(ValueError):
@@ -188,6 +188,12 @@ def parse(text: str, label: str = "<string>") -> SensorSpec:
                 raise SensorFileError(f"sensor file {label}: entry [{key}] {name} = {fv:g} {why} ({entry.unit}, "
                                       f"{entry.doc})")
             values[key][name] = fv
+    _check_values(values, label)
+    return SensorSpec(values, dropouts, label)
+
+
+def _check_values(values: dict[str, dict[str, float]], label: str) -> None:
+    """Every entry present, and the entries that constrain each other consistent."""
     for e in SCHEMA:
         if e.name not in values[e.section]:
             raise SensorFileError(f"sensor file {label}: missing entry [{e.section}] {e.name} ({e.unit}, {e.doc})")
@@ -201,7 +207,25 @@ def parse(text: str, label: str = "<string>") -> SensorSpec:
         raise SensorFileError(f"sensor file {label}: entry [dvl] min_altitude_m must be below max_altitude_m")
     if not (-90.0 <= values["gps"]["origin_lat_deg"] <= 90.0 and -180.0 <= values["gps"]["origin_lon_deg"] <= 180.0):
         raise SensorFileError(f"sensor file {label}: entry [gps] origin_lat_deg/origin_lon_deg out of range")
-    return SensorSpec(values, dropouts, label)
+
+
+def with_figures(spec: SensorSpec, figures: dict[str, float]) -> SensorSpec:
+    """A copy of ``spec`` with some figures replaced by name (``{"imu.gyro_noise": 1e-4}``, the names of
+    ``SensorSpec.flat()``), each checked like a file entry: what a campaign samples, or ``auv-sitl --sensor``."""
+    values = {sec: dict(d) for sec, d in spec.values.items()}
+    label = f"{spec.source} (with {', '.join(figures)})" if figures else spec.source
+    for name, v in figures.items():
+        sec, _, key = name.partition(".")
+        entry = _SECTIONS.get(sec, {}).get(key)
+        if entry is None:
+            raise SensorFileError(f"sensor figure {name!r}: unknown (names are section.entry, e.g. imu.gyro_noise)")
+        fv = float(v)
+        ok, why = _RULES[entry.rule]
+        if not math.isfinite(fv) or not ok(fv):
+            raise SensorFileError(f"sensor figure {name} = {v}: {why or 'must be finite'} ({entry.unit}, {entry.doc})")
+        values[sec][key] = fv
+    _check_values(values, label)
+    return SensorSpec(values, list(spec.dropouts), label)
 
 
 def _dropouts(v, label: str) -> list[tuple[float, float]]:

@@ -169,6 +169,9 @@ def test_auv_sitl_sends_the_sensor_messages_in_lockstep(spawn, udp_port):
 @pytest.mark.parametrize("args, words", [
     (["--sensors", "nope"], "--sensors nope: neither a preset"),
     (["--seed", "3"], "--seed applies with --sensors only"),
+    (["--sensor", "imu.gyro_noise=1"], "--sensor applies with --sensors only"),
+    (["--sensors", "typical", "--sensor", "imu.gyro_noise"], "expected NAME=VALUE"),
+    (["--sensors", "typical", "--sensor", "imu.nope=1"], "'imu.nope': unknown"),
     (["--sensors", "typical", "--rate", "100", "--substeps", "1"], "IMU rate 200 Hz exceeds the physics rate 100 Hz"),
 ])
 def test_bad_sensor_options_are_one_line_exit_2(args, words):
@@ -176,3 +179,37 @@ def test_bad_sensor_options_are_one_line_exit_2(args, words):
                        text=True, timeout=30)
     assert r.returncode == 2
     assert words in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_figure_replaced_by_name_is_checked_and_used():
+    from sitl.sensors import with_figures
+    spec = with_figures(load("ideal"), {"imu.accel_noise": 6.86e-4, "dvl.seabed_depth_m": 15.0})
+    assert spec.get("imu", "accel_noise") == 6.86e-4 and spec.flat()["dvl.seabed_depth_m"] == 15.0
+    assert load("ideal").get("imu", "accel_noise") == 0.0                    # the preset itself is untouched
+    msgs, _, _ = _run(spec=spec, n=400)
+    z = np.array([m.zacc for m in _of(msgs, "HIL_SENSOR")][100:])
+    assert 0.007 < z.std() < 0.013                                           # the noise is the new figure's
+    for figures, words in (({"imu.speed": 1.0}, "'imu.speed': unknown"),
+                           ({"gps.noise": -1.0}, "gps.noise = -1.0: must be >= 0"),
+                           ({"dvl.min_altitude_m": 60.0}, "min_altitude_m must be below max_altitude_m")):
+        with pytest.raises(SensorFileError, match=re_escape(words)):
+            with_figures(load("typical"), figures)
+
+
+def re_escape(text):
+    import re
+    return re.escape(text)
+
+
+def test_auv_sitl_sensor_option_replaces_a_figure(spawn, udp_port):
+    proc = spawn(sitl_args(udp_port, "--sensors", "ideal", "--sensor", "imu.gyro_bias=0.01", "--seed", "1"),
+                 name="sitl")
+    ap = Autopilot(udp_port)
+    try:
+        ap.fly(5, [0.0, 0.0, 0.0, 0.0])
+    finally:
+        ap.close()
+    gx = [m for m in ap.received if m.get_type() == "HIL_SENSOR"]
+    assert len(gx) > 10 and all(abs(m.xgyro) > 1e-6 for m in gx)              # a gyro bias, no noise
+    assert len({round(m.xgyro, 9) for m in gx}) == 1
+    stop_and_summary(proc)
