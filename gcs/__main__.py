@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import struct
 import sys
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
 from firmware_py.geo import global_from_ned
+from firmware_py.hal.urls import LinkOpenError, check_port_free, check_url
 from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
@@ -38,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", default=DEFAULT_URL, metavar="URL",
                    help=f"pymavlink connection string (default {DEFAULT_URL}; serial: /dev/ttyUSB0,57600)")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the vehicle's heartbeat (s)")
+    p.add_argument("--ready-timeout", type=float, default=10.0, metavar="S",
+                   help="arming (arm, run) waits up to S s for the vehicle to report itself ready to arm, and tries "
+                        "a temporarily rejected arm again until then (default %(default)g)")
     p.add_argument("--tlog", metavar="FILE", help="record every MAVLink frame of this session as a .tlog")
     p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
@@ -87,7 +92,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _validate(a) -> None:
     """Everything that can be checked before touching the link."""
+    if a.cmd != "plot":
+        try:
+            check_url(a.connect, "--connect")        # nothing is written (a log) for a link that cannot open
+            check_port_free(a.connect, "--connect")
+        except LinkOpenError as e:
+            raise UsageError(str(e)) from None
     non_negative("--timeout", a.timeout)
+    non_negative("--ready-timeout", a.ready_timeout)
     if a.cmd in ("upload", "run"):
         a.mission = load_mission(a.file)                      # MissionFileError: one line, nothing sent
     if a.cmd == "run":
@@ -96,6 +108,17 @@ def _validate(a) -> None:
     if a.cmd == "download" and a.file:
         if Path(a.file).suffix.lower() not in FORMATS:
             raise UsageError(f"{a.file}: unknown mission format (use .plan, .waypoints, .toml or .csv)")
+        _check_writable(a.file)
+    if a.cmd == "param" and a.action == "save" and len(a.args) == 1:
+        _check_writable(a.args[0])
+    if a.cmd == "log":
+        _check_writable(a.out)
+        if a.csv:
+            _check_writable(a.csv)
+    if a.cmd == "plot":
+        _check_writable(a.out)
+    if a.tlog:
+        _check_writable(a.tlog)
     if a.cmd == "mode":
         try:
             a.mode_number = mode_number(a.name)
@@ -136,6 +159,18 @@ def _validate(a) -> None:
         if a.labels is not None and len(a.labels.split(",")) != len(a.tlogs):
             raise UsageError(f"--labels names {len(a.labels.split(','))} runs for {len(a.tlogs)} logs")
         a.mission_obj = load_mission(a.mission) if a.mission else None
+
+
+def _check_writable(path: str) -> None:
+    """UsageError unless ``path`` can be written: its folder exists and is writable, and it is not a folder."""
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise UsageError(f"{path}: is a directory, not a file")
+    if not parent.is_dir():
+        raise UsageError(f"{path}: cannot write: no directory {parent}")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{path}: cannot write: directory {parent} is not writable")
 
 
 def read_param_file(path: str) -> list[tuple[str, float]]:
@@ -260,7 +295,11 @@ def _dispatch(a, c: VehicleClient) -> int:
     if a.cmd == "download":
         home, m = c.download_mission()
         if a.file:
-            fmt = save_mission(m, a.file, home=home)
+            try:
+                fmt = save_mission(m, a.file, home=home)
+            except OSError as e:
+                print(f"{PROG}: error: {a.file}: cannot write: {e.strerror or e}", file=sys.stderr)
+                return 2
             print(f"downloaded {len(m.items)} waypoints to {a.file} ({fmt})")
         else:
             if home is not None:
@@ -274,7 +313,7 @@ def _dispatch(a, c: VehicleClient) -> int:
         print("mission cleared")
         return 0
     if a.cmd in ("arm", "disarm"):
-        c.arm(a.cmd == "arm")
+        c.arm(a.cmd == "arm", wait_s=a.ready_timeout)
         print(f"{a.cmd}ed")
         return 0
     if a.cmd == "mode":
@@ -304,7 +343,7 @@ def _dispatch(a, c: VehicleClient) -> int:
     if a.cmd == "run":
         from gcs.run import Progress, fly_mission
         res = fly_mission(c, a.mission, local=a.local, station_keep_s=a.station_keep, timeout_s=a.run_timeout,
-                          progress=Progress(sys.stdout))
+                          progress=Progress(sys.stdout), ready_timeout_s=a.ready_timeout)
         if res.ok and a.disarm:
             c.arm(False)
         print(res.reason if res.ok else f"{PROG}: run failed: {res.reason}", file=sys.stdout if res.ok else sys.stderr)
@@ -383,12 +422,24 @@ def _log(a, c: VehicleClient) -> int:
 
 
 def _plot(a) -> int:
-    from gcs.plot import plot_tlogs
+    """Fig. 7 of the logs; a log with no position sample is refused (exit 2) instead of drawn as a blank figure,
+    and each gap in a log is named (it is drawn as a gap)."""
+    from gcs.plot import gap_threshold_s, gaps, plot_flights
+    from gcs.summary import load_flight
     try:
-        out = plot_tlogs(a.tlogs, a.out, labels=a.labels.split(",") if a.labels else None, mission=a.mission_obj)
+        flights = [load_flight(t) for t in a.tlogs]
+        for path, f in zip(a.tlogs, flights):
+            if not len(f.t):
+                raise ValueError(f"{path}: no position samples (LOCAL_POSITION_NED) to plot: an empty or "
+                                 f"cut log, or one of another vehicle's link")
+        out = plot_flights(flights, a.out, labels=a.labels.split(",") if a.labels else None, mission=a.mission_obj)
     except (OSError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    for path, f in zip(a.tlogs, flights):
+        for t0, t1 in gaps(f.t):
+            print(f"{path}: no samples for {t1 - t0:.1f} s (vehicle time {t0:.1f} to {t1:.1f} s; a gap is over "
+                  f"{gap_threshold_s(f.t):.1f} s): drawn as a gap")
     print(f"wrote {out}")
     return 0
 

@@ -29,6 +29,7 @@ import time
 
 from pymavlink import mavutil
 
+from firmware_py.hal.urls import LinkOpenError, check_port_free, check_url, exclusive
 from gcs.missions.model import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
                                 FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES, Home, Mission,
                                 MissionItem)
@@ -48,6 +49,7 @@ _INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_G
 _FLOAT_FRAME = {v: k for k, v in _INT_FRAME.items()}
 _LOCAL_SCALE = 1e4     # MISSION_ITEM_INT x/y in MAV_FRAME_LOCAL_NED: metres * 1e4 (common.xml)
 _GLOBAL_SCALE = 1e7    # degrees * 1e7
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 class LinkError(RuntimeError):
@@ -102,7 +104,13 @@ def from_wire(msg) -> MissionItem:
 
 
 def _open(url: str, sysid: int, compid: int):
-    """pymavlink connection; a serial ``DEVICE,BAUD`` is split as MAVProxy does."""
+    """pymavlink connection; a serial ``DEVICE,BAUD`` is split as MAVProxy does. A malformed string or a UDP port
+    another program listens on is a ``ConnectError`` (one line); the port we listen on is ours alone."""
+    try:
+        check_url(url, "--connect")
+        check_port_free(url, "--connect")
+    except LinkOpenError as e:
+        raise ConnectError(str(e)) from None
     baud = 115200
     if not url.split(":", 1)[0] in ("udpin", "udpout", "udp", "tcp", "tcpin", "udpbcast") and "," in url:
         url, b = url.rsplit(",", 1)
@@ -111,9 +119,11 @@ def _open(url: str, sysid: int, compid: int):
         except ValueError:
             raise ConnectError(f"bad baud rate {b!r} in connection string {url},{b}") from None
     try:
-        return mavutil.mavlink_connection(url, baud=baud, source_system=sysid, source_component=compid)
+        conn = mavutil.mavlink_connection(url, baud=baud, source_system=sysid, source_component=compid)
     except Exception as e:   # pymavlink raises OSError, SerialException, ValueError... for a bad device
         raise ConnectError(f"cannot open {url}: {getattr(e, 'strerror', None) or e}") from None
+    exclusive(getattr(conn, "port", None))
+    return conn
 
 
 class VehicleClient:
@@ -133,6 +143,7 @@ class VehicleClient:
         self.last: dict[str, object] = {}           # latest message of each type from the vehicle
         self.statustexts: collections.deque = collections.deque(maxlen=50)
         self.statustext_count = 0                    # STATUSTEXTs received so far (``statustext_since``)
+        self._texts_rx: collections.deque = collections.deque(maxlen=50)   # (count, severity, text, id)
         self._chunks: dict[int, list[str]] = {}      # chunked STATUSTEXTs being joined, by id
         self.vehicle_time_ms = 0                     # latest vehicle-time stamp seen (time_boot_ms)
         self.last_rx_wall = 0.0
@@ -226,6 +237,7 @@ class VehicleClient:
             if text is not None:
                 self.statustexts.append((self.vehicle_time_ms, msg.severity, text))
                 self.statustext_count += 1
+                self._texts_rx.append((self.statustext_count, msg.severity, text, getattr(msg, "id", 0)))
                 if self.on_statustext is not None:
                     self.on_statustext(msg.severity, text)
         for hook in self.hooks:
@@ -290,6 +302,32 @@ class VehicleClient:
             self.pump(left)
         return self.statustexts[-1][2]
 
+    def refusal_reason(self, mark: int, text_id: int = 0, wait_s: float = 0.5) -> str:
+        """The text a vehicle gave as the reason of a refusal, "" when it gave none.
+
+        ``mark`` is ``statustext_count`` taken before the request was sent. With ``text_id`` (COMMAND_ACK
+        result_param2, which this project's autopilot sets to the STATUSTEXT id of the reason it sent just
+        before the ACK) the text of that id, waited for up to ``wait_s``; without, the last STATUSTEXT of
+        severity WARNING or worse received after the request and before its answer (the texts received so
+        far). Never an older text, nor one sent about something else after the answer (docs/gcs.md).
+        """
+        if text_id:
+            end = time.monotonic() + wait_s
+            while True:
+                for count, _sev, text, tid in reversed(self._texts_rx):
+                    if count > mark and tid == text_id:
+                        return text
+                left = end - time.monotonic()
+                if left <= 0:
+                    return ""
+                self.pump(left)
+        for count, sev, text, _tid in reversed(self._texts_rx):
+            if count <= mark:
+                break
+            if sev <= mavlink.MAV_SEVERITY_WARNING:
+                return text
+        return ""
+
     # -- vehicle -----------------------------------------------------------------------------------------------
     def wait_heartbeat(self, timeout_s: float = 10.0):
         """Lock onto the first vehicle heartbeat (any MAV_TYPE but GCS)."""
@@ -307,15 +345,37 @@ class VehicleClient:
         return hb
 
     def command(self, cmd: int, *params: float, timeout_s: float = 1.0, retries: int = 3, check: bool = True,
-                position: tuple[int, int, int] | None = None) -> int:
+                position: tuple[int, int, int] | None = None, busy_s: float = 0.0) -> int:
         """COMMAND_LONG until its COMMAND_ACK; returns MAV_RESULT (raises LinkError unless ACCEPTED if ``check``).
 
         ``position`` = (frame, x, y): send COMMAND_INT instead, with x and y as integers (lat/lon x 1e7) and
-        params 1-4 and 7 (z) from ``params``.
+        params 1-4 and 7 (z) from ``params``. ``busy_s``: a MAV_RESULT_TEMPORARILY_REJECTED ("retrying later
+        should work", common.xml) is sent again every 0.2 s for up to ``busy_s`` seconds before it counts.
+        The refusal's reason is ``refusal_reason``'s.
         """
+        deadline = time.monotonic() + busy_s
+        while True:
+            texts = self.statustext_count
+            result, ack = self._command_once(cmd, params, timeout_s, retries, position)
+            if result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or time.monotonic() + 0.2 > deadline:
+                break
+            self._idle(0.2)
+        if check and result != mavlink.MAV_RESULT_ACCEPTED:
+            why = self.refusal_reason(texts, getattr(ack, "result_param2", 0))
+            raise LinkError(f"{_enum_name('MAV_CMD', cmd)} refused: {_enum_name('MAV_RESULT', result)}"
+                            + (f" ({why})" if why else ""))
+        return result
+
+    def _idle(self, wait_s: float) -> None:
+        """Receive (and heartbeat) for ``wait_s`` seconds."""
+        end = time.monotonic() + wait_s
+        while (left := end - time.monotonic()) > 0:
+            self.pump(left)
+
+    def _command_once(self, cmd: int, params, timeout_s: float, retries: int, position):
+        """(MAV_RESULT, COMMAND_ACK) of one command, resent with a rising ``confirmation`` while no ACK comes."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         name = _enum_name("MAV_CMD", cmd)
-        texts = self.statustext_count
         for confirmation in range(retries):
             if position is None:
                 self.conn.mav.command_long_send(self.target_system, self.target_component, cmd, confirmation, *p)
@@ -331,14 +391,52 @@ class VehicleClient:
                         break
             except LinkError:
                 continue
-            if check and ack.result != mavlink.MAV_RESULT_ACCEPTED:
-                why = self.statustext_since(texts, 0.5)
-                raise LinkError(f"{name} refused: {_enum_name('MAV_RESULT', ack.result)}" + (f" ({why})" if why else ""))
-            return ack.result
+            return ack.result, ack
         raise LinkError(f"no COMMAND_ACK for {name} after {retries} tries")
 
-    def arm(self, flag: bool = True) -> None:
-        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if flag else 0.0)
+    def ready_to_arm(self) -> bool | None:
+        """What the latest SYS_STATUS says of the vehicle's pre-arm check (MAV_SYS_STATUS_PREARM_CHECK, which
+        QGroundControl shows as "Ready To Arm"): True healthy, False failing, None not reported (no SYS_STATUS
+        yet, or a vehicle that does not report the check)."""
+        ss = self.last.get("SYS_STATUS")
+        if ss is None or not ss.onboard_control_sensors_present & _PREARM:
+            return None
+        return bool(ss.onboard_control_sensors_health & _PREARM)
+
+    def wait_ready_to_arm(self, timeout_s: float, check=None) -> bool:
+        """Wait until the vehicle reports its pre-arm check healthy (``ready_to_arm``), asking for SYS_STATUS
+        every 0.25 s (MAV_CMD_REQUEST_MESSAGE) rather than waiting for its 1 Hz stream. True when ready or when
+        the vehicle does not report the check (no SYS_STATUS within 2 s, or one without the check), False at
+        ``timeout_s``. ``check()`` may return a reason (str) to stop waiting: LinkError with it."""
+        start = time.monotonic()
+        end = start + timeout_s
+        next_ask = 0.0
+        while True:
+            ready = self.ready_to_arm()
+            if ready or (ready is None and ("SYS_STATUS" in self.last or time.monotonic() - start > 2.0)):
+                return True
+            if check is not None and (why := check()):
+                raise LinkError(why)
+            now = time.monotonic()
+            if now >= end:
+                return False
+            if now >= next_ask:
+                next_ask = now + 0.25
+                self.conn.mav.command_long_send(self.target_system, self.target_component,
+                                                mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0, 0, 0, 0)
+            self.pump(min(0.05, end - now))
+
+    def arm(self, flag: bool = True, wait_s: float = 10.0, check=None) -> None:
+        """Arm (``flag``) or disarm. Arming first waits up to ``wait_s`` for the vehicle to report itself ready
+        (``wait_ready_to_arm``: an autopilot that has no state from its sensors or plant yet refuses), and a
+        MAV_RESULT_TEMPORARILY_REJECTED is tried again until then: a start-up that is slower than usual (a busy
+        CPU) delays the flight instead of failing it. The refusal left at ``wait_s`` is raised with its reason."""
+        t0 = time.monotonic()
+        if flag:
+            self.wait_ready_to_arm(wait_s, check)
+        left = wait_s - (time.monotonic() - t0) if flag else 0.0
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if flag else 0.0, busy_s=max(0.0, left))
         self.armed = flag
 
     def set_mode(self, mode: str | int) -> int:
@@ -379,6 +477,7 @@ class VehicleClient:
         items += [to_wire(it) for it in mission.items]
         count = len(items)
         mtype = mavlink.MAV_MISSION_TYPE_MISSION
+        texts = self.statustext_count
         self.conn.mav.mission_count_send(self.target_system, self.target_component, count, mtype)
         end = time.monotonic() + timeout_s
         last_progress = time.monotonic()
@@ -403,7 +502,7 @@ class VehicleClient:
                     return count
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue                        # a stale ACK from an earlier transfer
-                why = self.last_statustext()
+                why = self.refusal_reason(texts)
                 raise LinkError(f"mission upload refused: {_enum_name('MAV_MISSION_RESULT', msg.type)}"
                                 + (f" ({why})" if why else ""))
             seq = msg.seq
@@ -512,8 +611,7 @@ class VehicleClient:
                 return float(pv.param_value), pv.param_type
             except LinkError:
                 continue
-        why = self.last_statustext()
-        raise LinkError(f"parameter {name}: no answer (unknown parameter?)" + (f" ({why})" if why else ""))
+        raise LinkError(f"parameter {name}: no answer (unknown to the vehicle?)")
 
     def param_set(self, name: str, value: float, timeout_s: float = 3.0, ptype: int | None = None) -> float:
         """Set a parameter; returns the value the vehicle reports, LinkError if it kept another value.
@@ -533,7 +631,7 @@ class VehicleClient:
             except LinkError:
                 continue
             if not math.isclose(pv.param_value, value, rel_tol=1e-6, abs_tol=1e-6):
-                why = self.statustext_since(texts, 0.5)
+                why = self.refusal_reason(texts)
                 raise LinkError(f"parameter {name}: vehicle refused {value:g}, kept {pv.param_value:g}"
                                 + (f" ({why})" if why else ""))
             return float(pv.param_value)

@@ -5,6 +5,8 @@ right the horizontal plane (east against north, a map), bottom left east over ti
 over time. Waypoints are marked and numbered; circles of acceptance are drawn in the horizontal plane and
 the depth tolerance (+-1 m, eq. 6) as bars in the vertical plane. Time runs from MISSION_START.
 The first run is drawn with a full line, the second dashed, then dotted (the paper: LQR full, PID dashed).
+A gap in a log (no position sample for longer than ``gap_threshold_s``: a link lost, a logger that received
+nothing) is drawn as a gap, never as a straight line across it.
 """
 from __future__ import annotations
 
@@ -18,9 +20,38 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from gcs.summary import Flight, load_flight  # noqa: E402
 
-__all__ = ["plot_flights", "plot_tlogs"]
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_flights", "plot_tlogs", "gaps", "gap_threshold_s", "GAP_MIN_S", "GAP_MEDIANS"]
 
 _STYLES = ("-", "--", ":", "-.")
+GAP_MIN_S = 1.0        # a spacing of samples above both this and GAP_MEDIANS times the median spacing is a gap
+GAP_MEDIANS = 5.0
+
+
+def gap_threshold_s(t: np.ndarray) -> float:
+    """The spacing of samples (vehicle s) above which ``t`` has a gap: GAP_MEDIANS x the median, >= GAP_MIN_S."""
+    if len(t) < 2:
+        return GAP_MIN_S
+    return max(GAP_MIN_S, GAP_MEDIANS * float(np.median(np.diff(t))))
+
+
+def gaps(t: np.ndarray) -> list[tuple[float, float]]:
+    """(last sample before, first sample after) of every gap in the sample times ``t`` (``gap_threshold_s``)."""
+    if len(t) < 2:
+        return []
+    dt = np.diff(t)
+    return [(float(t[i]), float(t[i + 1])) for i in np.flatnonzero(dt > gap_threshold_s(t))]
+
+
+def _broken(t: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``t`` and the rows of ``p`` with a NaN row inserted in each gap: matplotlib ends the line there."""
+    if len(t) < 2:
+        return t, p
+    at = np.flatnonzero(np.diff(t) > gap_threshold_s(t)) + 1
+    if not len(at):
+        return t, p
+    return np.insert(t, at, np.nan), np.insert(p, at, np.nan, axis=0)
 
 
 def plot_tlogs(paths, out: str | Path, labels=None, title: str | None = None, mission=None) -> Path:
@@ -65,7 +96,7 @@ def plot_flights(flights: list[Flight], out: str | Path, labels=None, title: str
         ls = _STYLES[i % len(_STYLES)]
         t0 = f.start_s if f.start_s == f.start_s else f.t[0]
         keep = f.t >= t0
-        t, p = f.t[keep] - t0, f.pos[keep]
+        t, p = _broken(f.t[keep] - t0, f.pos[keep])
         line, = ax_v.plot(p[:, 0], p[:, 2], ls, lw=1.3, label=label)
         c = line.get_color()
         ax_h.plot(p[:, 1], p[:, 0], ls, color=c, lw=1.3, label=label)

@@ -92,7 +92,8 @@ class Progress:
 
 def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False, station_keep_s: float = 60.0,
                 timeout_s: float | None = None, link_timeout_s: float = 5.0, progress: Progress | None = None,
-                check=None, home: Home | None = None, position_rate_hz: float | None = 0.0) -> RunResult:
+                check=None, home: Home | None = None, position_rate_hz: float | None = 0.0,
+                ready_timeout_s: float = 10.0) -> RunResult:
     """Upload ``mission``, arm, MISSION_START (AUTO), follow to completion plus ``station_keep_s``.
 
     ``timeout_s`` is in vehicle time from the start (default: the path length flown at an average 0.2 m/s, at
@@ -101,7 +102,8 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
     ``position_rate_hz``: LOCAL_POSITION_NED and ACTUATOR_OUTPUT_STATUS are asked for at this rate
     (SET_MESSAGE_INTERVAL) so that the log holds the position and the thrusts of every control tick (the thrust
     extremes are then the flight's own, not those of a 10 Hz sample); 0 (default) means the vehicle's loop rate
-    (param LOOP_RATE), None leaves the vehicle's defaults.
+    (param LOOP_RATE), None leaves the vehicle's defaults. ``ready_timeout_s``: arming waits this long for the
+    vehicle to report itself ready (``VehicleClient.arm``).
     """
     progress = progress or Progress(quiet=True)
     n = len(mission.items)
@@ -122,7 +124,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
         # control tick (ArduPilot semantics): the mission clock starts exactly when the vehicle starts to move.
         # Setting AUTO first would start the mission a ground-station round trip before MISSION_START, a
         # vehicle-time gap that grows with the lockstep speed-up.
-        client.arm(True)
+        client.arm(True, wait_s=ready_timeout_s, check=check)    # waits for the vehicle to be ready (its plant's first state, say)
         tracker = _Tracker(n, res, progress, points, station_keep_s, first_seq=1 if client.home_on_wire else 0)
         client.hooks.append(tracker)     # sees every message, also those consumed inside the waits below
         client.start_mission()
@@ -260,6 +262,13 @@ def _planar(a, b) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-def _why(client: VehicleClient) -> str:
-    text = client.last_statustext()
-    return f" ({text})" if text else ""
+def _why(client: VehicleClient, within_s: float = 2.0) -> str:
+    """The vehicle's latest warning (severity WARNING or worse) of the last ``within_s`` s of vehicle time, which
+    says why it disarmed or changed mode (a failsafe); "" when there is none: no older or informational text."""
+    now_ms = client.vehicle_time_ms
+    for t_ms, sev, text in reversed(client.statustexts):
+        if now_ms - t_ms > within_s * 1000.0:
+            break
+        if sev <= mavlink.MAV_SEVERITY_WARNING:
+            return f" ({text})"
+    return ""

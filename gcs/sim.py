@@ -77,6 +77,7 @@ class Launcher:
     def __init__(self):
         self.children: list[Child] = []
         self.expect_exit = False
+        self.reported: set[int] = set()
 
     def start(self, name: str, args: list[str], log_path: Path) -> Child:
         c = Child(name, args, log_path)
@@ -89,9 +90,11 @@ class Launcher:
             rc = c.poll()
             if rc is not None and not self.expect_exit:
                 tail = c.tail()
-                print(f"{PROG}: {c.name} (pid {c.pid}) exited with code {rc}; last output:", file=sys.stderr)
-                for ln in tail:
-                    print(f"  {c.name}| {ln}", file=sys.stderr)
+                if c.pid not in self.reported:      # the output once; the reason on every call
+                    self.reported.add(c.pid)
+                    print(f"{PROG}: {c.name} (pid {c.pid}) exited with code {rc}; last output:", file=sys.stderr)
+                    for ln in tail:
+                        print(f"  {c.name}| {ln}", file=sys.stderr)
                 return f"{c.name} exited with code {rc}" + (f": {tail[-1].strip()}" if tail else "")
         return None
 
@@ -154,18 +157,25 @@ def _parse_home(text: str) -> Home:
 
 
 def _validate(a) -> None:
-    for name in ("station_keep", "speedup", "timeout", "heartbeat_timeout"):
+    """Every argument, before any process starts: what the plant or the autopilot would refuse is refused here,
+    in one line (exit 2), instead of by children that exit or flights that fail."""
+    for name in ("station_keep", "speedup"):
         non_negative(f"--{name.replace('_', '-')}", getattr(a, name))
-    if a.rate is not None and not (math.isfinite(a.rate) and a.rate > 0):
-        raise UsageError(f"--rate must be positive, not {a.rate}")
-    for p in a.param:
-        name, eq, val = p.partition("=")
-        if not eq or not name.strip():
-            raise UsageError(f"--param: expected NAME=VALUE, not {p!r}")
+    for name in ("timeout", "heartbeat_timeout"):
+        v = getattr(a, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number of seconds, not {v}")
+    if not math.isfinite(a.heading_deg):
+        raise UsageError(f"--heading-deg must be finite, not {a.heading_deg}")
+    if a.cpu is not None and a.cpu < 0:
+        raise UsageError(f"--cpu {a.cpu}: must be a CPU index >= 0")
+    if a.rate is not None:
+        from sitl.hil import physics_substeps          # the plant's own rule (whole microseconds, <= 1000 Hz)
         try:
-            float(val)
-        except ValueError:
-            raise UsageError(f"--param {name}: {val!r} is not a number") from None
+            physics_substeps(a.rate)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+    _check_params(a)
     if a.speedup is None:       # a vehicle left to an external ground station runs at real-time pace
         a.speedup = 1.0 if a.no_mission else 0.0
     if not 1 <= a.gcs_port <= 65535:
@@ -181,6 +191,35 @@ def _validate(a) -> None:
         a.home_obj = a.mission_obj.home
     else:
         a.home_obj = DEFAULT_HOME
+
+
+def _check_params(a) -> None:
+    """``--param`` and ``--rate`` against the autopilot's own parameter table (names, ranges), as its process
+    builds it: a name it does not know or a value it would refuse is a usage error, not four failed flights."""
+    from firmware_py.gains import load_gains
+    from firmware_py.link.gcs import declare_link_params
+    from firmware_py.params import ParamError, build_default_table
+    from firmware_py.process_params import declare_process_params
+    table = build_default_table(load_gains())
+    declare_process_params(table)
+    declare_link_params(table)
+    for p in a.param:
+        name, eq, val = p.partition("=")
+        if not eq or not name.strip():
+            raise UsageError(f"--param: expected NAME=VALUE, not {p!r}")
+        try:
+            v = float(val)
+        except ValueError:
+            raise UsageError(f"--param {name}: {val!r} is not a number") from None
+        try:
+            table.set(name.strip(), v)
+        except ParamError as e:
+            raise UsageError(f"--param {p}: {e}") from None
+    if a.rate is not None:
+        try:
+            table.set("LOOP_RATE", a.rate)
+        except ParamError as e:
+            raise UsageError(f"--rate: {e}") from None
 
 
 def _cpu(a) -> int | None:
@@ -265,14 +304,49 @@ def fly_run(a, run: RunSpec, out: Path) -> tuple[bool, str]:
             except LinkError:
                 pass
         res = fly_mission(client, a.mission_obj, local=a.local, station_keep_s=a.station_keep, timeout_s=a.timeout,
-                          progress=progress, check=launcher.check, home=a.home_obj)
-        return res.ok, res.reason
+                          progress=progress, check=launcher.check, home=a.home_obj,
+                          ready_timeout_s=a.heartbeat_timeout)
+        if res.ok:
+            return True, res.reason
+        return False, _child_reason(launcher) or res.reason
     except LinkError as e:
-        return False, str(e)
+        return False, _child_reason(launcher) or str(e)
     finally:
         client.close()
         launcher.stop_all()
         rec.close()
+
+
+def _child_reason(launcher: Launcher, grace_s: float = 0.5) -> str | None:
+    """A failed run's reason when a child has exited (its own last line and exit code), waiting ``grace_s`` for
+    an exit under way: what the vehicle said (a refused arm, silence) follows from it and would mislead."""
+    end = time.monotonic() + grace_s
+    while True:
+        why = launcher.check()
+        if why or time.monotonic() >= end:
+            return why
+        time.sleep(0.05)
+
+
+def _unmet(s: dict) -> str:
+    """The checks a run's summary does not meet, with the figures that fail them ("" when all are met)."""
+    if "error" in s:
+        return s["error"]
+    out = []
+    for name, passed in s.get("checks", {}).items():
+        if passed:
+            continue
+        if name == "station_keeping":
+            sk = s["station_keeping"]
+            out.append(f"station_keeping ({_f(sk['duration_s'], 1)} s of {sk['required_s']:g} s, within "
+                       f"{_f(sk['max_radius_m'], 2)} m of {_f(sk['neighbourhood_m'], 2)} m)")
+        elif name == "thrust_limits":
+            out.append(f"thrust_limits ({_f(s['min_thrust_n'], 1)}..{_f(s['max_thrust_n'], 1)} N)")
+        elif name == "pitch_limit":
+            out.append(f"pitch_limit ({_f(s['max_abs_pitch_deg'], 1)} deg)")
+        else:
+            out.append(name)
+    return ("checks not met: " + ", ".join(out)) if out else ""
 
 
 def _table(summary: dict) -> str:
@@ -315,6 +389,21 @@ def _conclusion_lines(c: dict) -> list[str]:
     return out
 
 
+def _claim_gcs_port(port: int) -> socket.socket:
+    """Hold the ground-station port of a ``--no-mission`` vehicle for this process: an abstract Unix socket named
+    after it (Linux; released when the process ends, however it ends). The vehicle's link only sends to the port,
+    so no bind would fail for a second vehicle; without this claim two vehicles would answer one ground station.
+    UsageError when another ``auv-sim --no-mission`` holds it."""
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        sock.bind(f"\0auv-sim-gcs-udp-127.0.0.1:{port}")
+    except OSError:
+        sock.close()
+        raise UsageError(f"--gcs-port {port}: UDP port {port} is already in use by another auv-sim --no-mission "
+                         f"vehicle (stop it, or choose another --gcs-port)") from None
+    return sock
+
+
 def _no_mission(a) -> int:
     launcher = Launcher()
     out = a.out_dir
@@ -353,6 +442,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         a = build_parser().parse_args(argv)
         _validate(a)
+        a.gcs_claim = _claim_gcs_port(a.gcs_port) if a.no_mission else None   # held until this process ends
         a.out_dir = _out_dir(a.out)
     except (UsageError, MissionFileError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
@@ -394,13 +484,16 @@ def _simulate(a) -> int:
         tlog = out / f"flight-{run.name}.tlog"
         try:
             flights[run.name] = load_flight(tlog)
-            s = summarize(flights[run.name])
+            s = summarize(flights[run.name], station_keep_s=a.station_keep)
         except Exception as e:       # a log cut short by a crash: report, keep the other runs
             s = {"error": f"cannot read {tlog}: {e}"}
         s["ok"], s["reason"], s["wall_s"] = ok, reason, round(wall, 2)
         summary[run.name] = s
         main_run = not run.name.endswith("_beta0")
-        if main_run and (not ok or not all(s.get("checks", {"x": False}).values())):
+        unmet = _unmet(s)
+        if ok and unmet:                # flown to the end, but the log does not show what the paper requires
+            print(f"[{run.name}] FAIL: {unmet}")
+        if main_run and (not ok or unmet):
             failures.append(run.name)
     summary["conclusions"] = conclusions(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

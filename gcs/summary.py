@@ -6,7 +6,7 @@
   (PARAM_VALUE) and the loop statistics (NAMED_VALUE_FLOAT), all on the vehicle's clock (time_boot_ms).
 - ``summarize(flight) -> dict``: the public keys of ``summary.json`` per run:
   ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m}],
-  ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m}, ``max_thrust_n``,
+  ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m, required_s}, ``max_thrust_n``,
   ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, ticks_per_wall_s, realtime_factor, overruns,
   wake_p99_us}, ``overshoot_m`` and ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
@@ -188,8 +188,9 @@ def _line_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.abs((points[:, 0] - a[0]) * d[1] - (points[:, 1] - a[1]) * d[0]) / norm
 
 
-def summarize(fl: Flight) -> dict:
-    """The summary.json entry of one run (see module docstring)."""
+def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
+    """The summary.json entry of one run (see module docstring). ``station_keep_s``: the station keeping the run
+    asked for, which the ``station_keeping`` check requires (default the paper's 60 s, ``LIMITS``)."""
     n = len(fl.waypoints)
     start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
     reached = {seq: t for seq, t in fl.reached}
@@ -250,6 +251,8 @@ def summarize(fl: Flight) -> dict:
         "params": {k: fl.params[k] for k in ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_KU", "WP_KS",
                                              "SK_RADIUS", "SK_HYST") if k in fl.params},
     }
+    need = LIMITS["station_keeping_s"] if station_keep_s is None else float(station_keep_s)
+    sk["required_s"] = need
     out["checks"] = _checks(out, order, n)
     return out
 
@@ -291,7 +294,7 @@ def _checks(s: dict, order: list, n: int) -> dict:
                           for w in wps),
         "within_depth_tol": all(w["depth_error_m"] is not None and w["depth_error_m"] < LIMITS["depth_tol_m"]
                                 for w in wps),
-        "station_keeping": sk["duration_s"] is not None and sk["duration_s"] >= LIMITS["station_keeping_s"] - 0.1
+        "station_keeping": sk["duration_s"] is not None and sk["duration_s"] >= sk["required_s"] - 0.1
         and sk["max_radius_m"] <= sk["neighbourhood_m"] + _TOL,
         "thrust_limits": s["max_thrust_n"] is not None and s["max_thrust_n"] <= LIMITS["thrust_max_n"] + _TOL
         and s["min_thrust_n"] >= LIMITS["thrust_min_n"] - _TOL,

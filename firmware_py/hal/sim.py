@@ -36,7 +36,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from ..clock import STAMP_BACKWARDS, STAMP_DUPLICATE, LockstepClock
 from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
 from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
-from .urls import DEFAULT_SIM_URL, LinkOpenError, check_url
+from .urls import DEFAULT_SIM_URL, LinkOpenError, check_port_free, check_url, exclusive
 
 __all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL"]
 
@@ -57,11 +57,13 @@ _LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP       # 1
 def open_connection(url: str, sysid: int, compid: int, what: str = "link"):
     """A pymavlink connection (``mavutil.mavfile``) for ``url``, or ``LinkOpenError`` naming the problem."""
     check_url(url, what)
+    check_port_free(url, what)
     try:
         conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid,
                                           autoreconnect=False)
     except Exception as e:      # socket.gaierror, OSError (port in use), serial.SerialException ...
         raise LinkOpenError(f"{what}: cannot open {url!r}: {e}") from None
+    exclusive(getattr(conn, "port", None))
     return conn
 
 

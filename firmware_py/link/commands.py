@@ -52,6 +52,8 @@ _PX4_MAIN = {PX4_MANUAL: MODE_MANUAL, PX4_ALTCTL: MODE_ALT_HOLD, PX4_POSCTL: MOD
              PX4_STABILIZED: MODE_STABILIZE}
 _PX4_AUTO_SUB = {PX4_AUTO_MISSION: MODE_AUTO, PX4_AUTO_LOITER: MODE_POSHOLD}
 
+_NOT_REFUSED = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS)
+
 ARM_FORCE_MAGIC = 21196     # COMPONENT_ARM_DISARM param2: arm/disarm whatever the checks say
 
 # PREFLIGHT_STORAGE_PARAMETER_ACTION (common.xml; 2 is PARAM_RESET_CONFIG_DEFAULT, once PARAM_RESET_FACTORY_DEFAULT)
@@ -127,12 +129,15 @@ class CommandHandler:
         else:
             p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
         fn = self.handlers.get(m.command)
+        mark = self.link.texts_queued
         if fn is None:
             result, after = mavlink.MAV_RESULT_UNSUPPORTED, None
         else:
             result, after = fn(p, m)
         self.acks += 1
-        self.link.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        # a refusal's reason goes out before its ACK, which names it by its STATUSTEXT id in result_param2
+        reason = 0 if result in _NOT_REFUSED else self.link.send_reason(mark)
+        self.link.mav.command_ack_send(m.command, result, 0, reason, m.get_srcSystem(), m.get_srcComponent())
         if after is not None:                 # the requested message follows its ACK
             after()
 
@@ -187,11 +192,13 @@ class CommandHandler:
             main, sub = (cm >> 16) & 0xFF, (cm >> 24) & 0xFF
         else:
             main, sub = cm, 0
+        mark = self.link.texts_queued
         if not m.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             result = mavlink.MAV_RESULT_DENIED
         else:
             result = self.set_mode(decode_mode(float(main), float(sub), self.link.ardupilot), f"{main}/{sub}")
-        self.link.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+        reason = 0 if result in _NOT_REFUSED else self.link.send_reason(mark)
+        self.link.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, reason,
                                        m.get_srcSystem(), m.get_srcComponent())
 
     def _mission_start(self, p, m):

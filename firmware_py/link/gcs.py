@@ -33,6 +33,7 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_py.hal.urls import LinkOpenError, check_port_free, exclusive
 from firmware_py.link import fastpack as fp
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
 from firmware_py.link.ftp import nak_payload
@@ -181,6 +182,7 @@ class GcsLink:
         self._poll_fd = None
         self._texts: collections.deque = collections.deque(maxlen=STATUSTEXT_QUEUE)
         self._text_id = 0
+        self.texts_queued = 0                       # STATUSTEXTs queued so far (a mark for ``send_reason``)
         self._gcs_seen = False
         self._gcs_last_s = -math.inf
         self._fs_active = False
@@ -214,6 +216,10 @@ class GcsLink:
         if not isinstance(url, str) or not url.strip():
             raise LinkError("--gcs: empty connection string")
         try:
+            check_port_free(url, "--gcs")
+        except LinkOpenError as e:
+            raise LinkError(str(e)) from None
+        try:
             conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
                                               dialect="common", autoreconnect=False, retries=0)
         except Exception as e:      # socket, serial and parse errors all mean "cannot open this"
@@ -223,6 +229,7 @@ class GcsLink:
         conn.robust_parsing = True
         conn.mav.robust_parsing = True
         if isinstance(conn, mavutil.mavudp):
+            exclusive(conn.port)                  # a second listener on our port is refused, not served
             try:     # room for a burst (MAVProxy requests every mission item at once); capped by rmem_max
                 conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
             except OSError:
@@ -476,21 +483,44 @@ class GcsLink:
         """Queue a STATUSTEXT (sent at the next update, or by ``close``); text above 50 characters is chunked."""
         text = " ".join(str(text).split())           # one line
         self._texts.append((int(severity), text))
+        self.texts_queued += 1
+
+    def send_reason(self, mark: int) -> int:
+        """Send the last STATUSTEXT queued since ``mark`` (a ``texts_queued`` value) now, ahead of the queue, with
+        a STATUSTEXT id; returns the id, 0 when nothing was queued since ``mark``.
+
+        A refusal's answer (COMMAND_ACK result_param2, docs/mavlink.md) carries this id, and the text goes out
+        before the answer, so a ground station shows the reason given for that refusal and no other text."""
+        if self.texts_queued == mark or not self._texts:
+            return 0
+        severity, text = self._texts.pop()
+        return self._send_text(severity, text, True)
+
+    def send_text_now(self, severity: int, text: str) -> int:
+        """A STATUSTEXT sent at once, ahead of the queue, with an id (returned): the reason of a refusal whose
+        answer follows (a refusing MISSION_ACK, the PARAM_VALUE that keeps the old value)."""
+        self.statustext(severity, text)
+        return self.send_reason(self.texts_queued - 1)
 
     def _send_texts(self, n: int) -> None:
         while self._texts and n > 0:
             severity, text = self._texts.popleft()
             n -= 1
-            raw = text.encode("ascii", errors="replace")
-            if len(raw) <= 50:
-                self.guarded_send(self.mav.statustext_send, severity, raw, 0, 0)
-                continue
-            self._text_id = self._text_id % 65535 + 1     # id != 0 marks a chunked text (MAVLink 2)
-            chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
-            if len(chunks[-1]) == 50 and len(chunks) < 255:
-                chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
-            for k, chunk in enumerate(chunks):
-                self.guarded_send(self.mav.statustext_send, severity, chunk, self._text_id, k)
+            self._send_text(severity, text, False)
+
+    def _send_text(self, severity: int, text: str, with_id: bool) -> int:
+        """One STATUSTEXT, chunked above 50 characters; returns its id (0: a single chunk sent without one)."""
+        raw = text.encode("ascii", errors="replace")
+        if len(raw) <= 50 and not with_id:
+            self.guarded_send(self.mav.statustext_send, severity, raw, 0, 0)
+            return 0
+        self._text_id = self._text_id % 65535 + 1     # id != 0: a text of one or more chunks (MAVLink 2)
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
+        if len(chunks[-1]) == 50 and len(chunks) < 255:
+            chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
+        for k, chunk in enumerate(chunks):
+            self.guarded_send(self.mav.statustext_send, severity, chunk, self._text_id, k)
+        return self._text_id
 
     # --- mission hand-over to the core --------------------------------------------------------------------
     def _mission_changed(self, items) -> None:

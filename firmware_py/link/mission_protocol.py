@@ -110,8 +110,8 @@ class MissionProtocol:
     def _fail(self, up: _Upload, result: int, text: str) -> None:
         self.upload = None
         self.uploads_failed += 1
+        self.link.send_text_now(mavlink.MAV_SEVERITY_WARNING, f"Mission upload failed: {text}")   # before the ACK
         self._ack(up.sysid, up.compid, result)
-        self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission upload failed: {text}")
 
     def limits(self) -> MissionLimits:
         """The waypoint limits as the parameters set them now (MIS_MAX_DEPTH, MIS_MAX_DIST)."""
@@ -142,9 +142,9 @@ class MissionProtocol:
         most = ms.MAX_WAYPOINTS + self._home_on_wire()
         if m.count > most:
             self.upload = None
+            self.link.send_text_now(mavlink.MAV_SEVERITY_WARNING,
+                                    f"Mission upload refused: {m.count} items, at most {most}")
             self._ack(sysid, compid, mavlink.MAV_MISSION_NO_SPACE)
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                 f"Mission upload refused: {m.count} items, at most {most}")
             return
         if m.count == 0:                 # an empty upload clears the mission (mission protocol: count 0)
             self.upload = None
@@ -204,13 +204,13 @@ class MissionProtocol:
             self.store.replace(items)
         except MissionItemError as e:
             self.uploads_failed += 1
+            self.link.send_text_now(mavlink.MAV_SEVERITY_WARNING, f"Mission refused: {e}")   # the reason, then the ACK
             self._ack(sysid, compid, e.result)
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission refused: {e}")
             return
         except (ValueError, TypeError) as e:      # the core refused the waypoints: old mission kept
             self.uploads_failed += 1
+            self.link.send_text_now(mavlink.MAV_SEVERITY_WARNING, f"Mission refused by the core: {e}")
             self._ack(sysid, compid, mavlink.MAV_MISSION_ERROR)
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission refused by the core: {e}")
             return
         self.uploads_ok += 1
         self._done = (sysid, compid, last_seq, wall_s) if last_seq >= 0 else None

@@ -109,5 +109,5 @@ class ParamProtocol:
             self.sets_ok += 1
         except ParamError as e:
             self.sets_refused += 1
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")
+            self.link.send_text_now(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")   # before the PARAM_VALUE
         self.send_value(t.index(name))

@@ -4,9 +4,13 @@
   (hold, radius, pass radius, yaw, lat, lon, alt) and ``autoContinue``; complex items (surveys) are refused.
 - ``mission.plannedHomePosition``: [lat, lon, alt] becomes ``Mission.home``.
 - Errors name the line of the JSON object at fault (the decoder below records where each object starts).
+- Keys: a key that is not one QGroundControl writes but is close to one (``plannedHomePositon``) is a misspelling
+  and refused, naming it and the key meant; other unknown keys are ignored, as QGroundControl ignores them (a
+  newer QGroundControl may write more).
 """
 from __future__ import annotations
 
+import difflib
 import json
 import json.decoder
 import json.scanner
@@ -41,6 +45,26 @@ def _decoder(text: str) -> json.JSONDecoder:
     return dec
 
 
+# the keys QGroundControl writes (PlanMasterController, MissionController, SimpleMissionItem)
+_TOP_KEYS = ("fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints")
+_MISSION_KEYS = ("version", "firmwareType", "vehicleType", "cruiseSpeed", "hoverSpeed", "items",
+                 "plannedHomePosition", "globalPlanAltitudeMode")
+_ITEM_KEYS = ("type", "autoContinue", "command", "doJumpId", "frame", "params", "AltitudeMode", "Altitude",
+              "AMSLAltAboveTerrain")
+
+
+def _check_keys(path, obj: dict, known: tuple, label: str) -> None:
+    """A misspelt key (close to a known one that is absent) is a MissionFileError naming both."""
+    for key in obj:
+        if key in known:
+            continue
+        meant = [k for k in difflib.get_close_matches(key, known, n=3, cutoff=0.8) if k not in obj]
+        if meant:
+            where = f"{label}.{key}" if label else key
+            raise MissionFileError(path, getattr(obj, "line", None), where,
+                                   f"unknown key (misspelt {meant[0]}?)")
+
+
 def _number(path, line, field, value, allow_null=False) -> float:
     if value is None and allow_null:
         return math.nan
@@ -56,10 +80,12 @@ def read_plan(path: str | Path, text: str) -> Mission:
         raise MissionFileError(path, e.lineno, None, f"invalid JSON: {e.msg} (column {e.colno})") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(path, 1, "fileType", "not a QGroundControl plan (fileType must be \"Plan\")")
+    _check_keys(path, doc, _TOP_KEYS, "")
     mission = doc.get("mission")
     if not isinstance(mission, dict):
         raise MissionFileError(path, getattr(doc, "line", 1), "mission", "missing or not an object")
     mline = getattr(mission, "line", 1)
+    _check_keys(path, mission, _MISSION_KEYS, "mission")
     home = None
     php = mission.get("plannedHomePosition")
     if php is not None:
@@ -80,6 +106,7 @@ def read_plan(path: str | Path, text: str) -> Mission:
         line = getattr(raw, "line", mline)
         if not isinstance(raw, dict):
             raise MissionFileError(path, line, label, "not an object")
+        _check_keys(path, raw, _ITEM_KEYS, label)
         if raw.get("type") != "SimpleItem":
             raise MissionFileError(path, line, f"{label}.type",
                                    f"{json.dumps(raw.get('type'))} is not supported (only SimpleItem)")
