@@ -29,7 +29,7 @@ import time
 
 from pymavlink import mavutil
 
-from firmware_py.hal.urls import LinkOpenError, check_port_free, check_url, exclusive
+from auv_common.urls import LinkOpenError, check_port_free, check_url, exclusive
 from gcs.missions.model import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
                                 FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES, Home, Mission,
                                 MissionItem)

@@ -21,6 +21,7 @@ import ctypes
 import datetime as _dt
 import json
 import math
+import re
 import signal
 import socket
 import subprocess
@@ -30,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
-from firmware_py.child import ChildProcess
-from firmware_py.cpu import allowed_cpus, idlest_cpu
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.child import ChildProcess
+from auv_common.cpu import allowed_cpus, idlest_cpu
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -169,13 +170,14 @@ def _validate(a) -> None:
         raise UsageError(f"--heading-deg must be finite, not {a.heading_deg}")
     if a.cpu is not None and a.cpu < 0:
         raise UsageError(f"--cpu {a.cpu}: must be a CPU index >= 0")
-    if a.rate is not None:
-        from sitl.hil import physics_substeps          # the plant's own rule (whole microseconds, <= 1000 Hz)
+    for p in a.param:
+        name, eq, val = p.partition("=")
+        if not eq or not name.strip():
+            raise UsageError(f"--param: expected NAME=VALUE, not {p!r}")
         try:
-            physics_substeps(a.rate)
-        except ValueError as e:
-            raise UsageError(str(e)) from None
-    _check_params(a)
+            float(val)
+        except ValueError:
+            raise UsageError(f"--param {name}: {val!r} is not a number") from None
     if a.speedup is None:       # a vehicle left to an external ground station runs at real-time pace
         a.speedup = 1.0 if a.no_mission else 0.0
     if not 1 <= a.gcs_port <= 65535:
@@ -191,35 +193,22 @@ def _validate(a) -> None:
         a.home_obj = a.mission_obj.home
     else:
         a.home_obj = DEFAULT_HOME
+    _check_children(a)
 
 
-def _check_params(a) -> None:
-    """``--param`` and ``--rate`` against the autopilot's own parameter table (names, ranges), as its process
-    builds it: a name it does not know or a value it would refuse is a usage error, not four failed flights."""
-    from firmware_py.gains import load_gains
-    from firmware_py.link.gcs import declare_link_params
-    from firmware_py.params import ParamError, build_default_table
-    from firmware_py.process_params import declare_process_params
-    table = build_default_table(load_gains())
-    declare_process_params(table)
-    declare_link_params(table)
-    for p in a.param:
-        name, eq, val = p.partition("=")
-        if not eq or not name.strip():
-            raise UsageError(f"--param: expected NAME=VALUE, not {p!r}")
-        try:
-            v = float(val)
-        except ValueError:
-            raise UsageError(f"--param {name}: {val!r} is not a number") from None
-        try:
-            table.set(name.strip(), v)
-        except ParamError as e:
-            raise UsageError(f"--param {p}: {e}") from None
-    if a.rate is not None:
-        try:
-            table.set("LOOP_RATE", a.rate)
-        except ParamError as e:
-            raise UsageError(f"--rate: {e}") from None
+def _check_children(a) -> None:
+    """The plant's and the autopilot's own checks of the command lines a run gives them (``--check``: the
+    parameter table's names and ranges, the loop and plant rates, the gains and vehicle files), both at once,
+    before anything is flown: what they would refuse is a usage error here, not four failed flights."""
+    sitl, fw = vehicle_args(a, None if a.no_mission else RunSpec("check", "pid", []), 1, "udpout:127.0.0.1:1", None)
+    procs = [subprocess.Popen(cmd + ["--check"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for cmd in (fw, sitl)]
+    errors = [p.communicate(timeout=120)[1] for p in procs]
+    for p, err in zip(procs, errors):
+        if p.returncode != 0:
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            text = lines[-1] if lines else f"exit code {p.returncode}"
+            raise UsageError(re.sub(r"^[\w.-]+: error: ", "", text))
 
 
 def _cpu(a) -> int | None:

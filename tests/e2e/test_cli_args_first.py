@@ -26,14 +26,15 @@ def _one_line(r: subprocess.CompletedProcess, code: int = 2) -> str:
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--param", "NOPE=1"], "auv-sim: error: --param NOPE=1: unknown parameter 'NOPE'"),
-    (["--param", "ALLOC_BETA=99"], "auv-sim: error: --param ALLOC_BETA=99: ALLOC_BETA: value 99 is out of range"),
-    (["--rate", "100000"], "auv-sim: error: --rate 100000: must be in (0, 1000] Hz"),
+    (["--param", "NOPE=1"], "auv-sim: error: --param: unknown parameter 'NOPE'"),
+    (["--param", "ALLOC_BETA=99"], "auv-sim: error: --param: ALLOC_BETA: value 99 is out of range [0, 10]"),
+    (["--rate", "100000"], "auv-sim: error: --rate: LOOP_RATE: value 100000 is out of range [1, 1000] Hz"),
     (["--rate", "30"], "auv-sim: error: --rate 30: the control period must be a whole number of microseconds"),
     (["--timeout", "0"], "auv-sim: error: --timeout must be a positive number of seconds, not 0.0"),
     (["--heartbeat-timeout", "0"], "auv-sim: error: --heartbeat-timeout must be a positive number of seconds"),
     (["--heading-deg", "nan"], "auv-sim: error: --heading-deg must be finite, not nan"),
     (["--cpu", "-1"], "auv-sim: error: --cpu -1: must be a CPU index >= 0"),
+    (["--no-mission", "--param-store", "/nonexistent/p.toml"], "auv-sim: error: --param-store /nonexistent/p.toml: "),
 ])
 def test_auv_sim_bad_arguments_before_any_process(tmp_path, args, message):
     out = tmp_path / "run"
