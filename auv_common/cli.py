@@ -4,7 +4,8 @@ benchmarks): one-line usage errors with exit code 2, and SIGTERM.
 - ``UsageError``: a bad argument or file; ``Parser``: an ``ArgumentParser`` that raises it instead of printing
   its usage block; ``fail(prog, e)``: print ``PROG: error: MESSAGE`` on stderr and return 2;
   ``parse(parser, argv)``: parse, or print the one line and exit 2 (for programs with nothing else to clean up);
-  ``non_negative(name, v)``: the check of a duration or pace option.
+  ``non_negative(name, v)``: the check of a duration or pace option; ``add_version(parser)``: ``--version``,
+  the installed package's version (``importlib.metadata``).
 - ``Terminated`` / ``on_term``: SIGTERM raised in the main thread, so that ``finally`` blocks stop children and
   flush logs; the exit code is ``128 + signum``.
 """
@@ -12,10 +13,13 @@ from __future__ import annotations
 
 import argparse
 import math
-
 import sys
+from importlib import metadata
 
-__all__ = ["UsageError", "Parser", "fail", "parse", "non_negative", "Terminated", "on_term"]
+__all__ = ["UsageError", "Parser", "fail", "parse", "non_negative", "add_version", "package_version",
+           "Terminated", "on_term"]
+
+DISTRIBUTION = "auv-autopilot"      # the name pyproject.toml installs the three programs under
 
 
 class UsageError(Exception):
@@ -48,6 +52,21 @@ def non_negative(name: str, v: float | None) -> None:
     """``UsageError`` unless ``v`` is None or a finite number >= 0."""
     if v is not None and not (math.isfinite(v) and v >= 0):
         raise UsageError(f"{name} must be a non-negative number, not {v}")
+
+
+def package_version() -> str:
+    """The installed version of the project (pyproject.toml's ``version``), "unknown" when it is not installed."""
+    try:
+        return metadata.version(DISTRIBUTION)
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def add_version(parser: argparse.ArgumentParser) -> None:
+    """``--version``: print ``PROG VERSION (auv-autopilot)`` and exit 0."""
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {package_version()} ({DISTRIBUTION})",
+                        help="print the version and exit")
 
 
 class Terminated(BaseException):

@@ -27,7 +27,7 @@ from pathlib import Path
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
 from auv_common.geo import global_from_ned
 from auv_common.urls import LinkOpenError, check_port_free, check_url
-from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.cli import Parser, Terminated, UsageError, add_version, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
 from gcs.tlog import Recorder
@@ -35,55 +35,69 @@ from gcs.tlog import Recorder
 PROG = "auv-gcs"
 
 
+def _command(sub, name: str, help: str, description: str | None = None) -> argparse.ArgumentParser:
+    """A subcommand whose ``--help`` describes it (its one-line help, unless a longer description is given)."""
+    return sub.add_parser(name, help=help, description=description or help[:1].upper() + help[1:])
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="Scriptable MAVLink ground station for the AUV autopilot")
     p.add_argument("--connect", default=DEFAULT_URL, metavar="URL",
                    help=f"pymavlink connection string (default {DEFAULT_URL}; serial: /dev/ttyUSB0,57600)")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the vehicle's heartbeat (s)")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="wait this long for the vehicle's heartbeat (default %(default)g s)")
     p.add_argument("--ready-timeout", type=float, default=10.0, metavar="S",
                    help="arming (arm, run) waits up to S s for the vehicle to report itself ready to arm, and tries "
                         "a temporarily rejected arm again until then (default %(default)g)")
     p.add_argument("--tlog", metavar="FILE", help="record every MAVLink frame of this session as a .tlog")
     p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
-    s = sub.add_parser("upload", help="upload a mission file (.plan, .waypoints, .toml, .csv)")
-    s.add_argument("file")
+    add_version(p)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser, metavar="COMMAND",
+                           title="commands", description="auv-gcs COMMAND --help describes each one")
+    s = _command(sub, "upload", help="upload a mission file (.plan, .waypoints, .toml, .csv)",
+                       description="Upload a mission file; local tables are converted about the vehicle's home.")
+    s.add_argument("file", metavar="FILE", help="mission file: .plan, .waypoints (QGC WPL 110), .toml or .csv")
     s.add_argument("--local", action="store_true", help="send local waypoints as MAV_FRAME_LOCAL_NED")
-    s = sub.add_parser("download", help="download the mission (to FILE, format from its extension)")
-    s.add_argument("file", nargs="?")
-    sub.add_parser("clear", help="clear the mission")
-    sub.add_parser("arm")
-    sub.add_parser("disarm")
-    s = sub.add_parser("mode", help=f"set the flight mode ({', '.join(MODES)})")
-    s.add_argument("name")
-    sub.add_parser("start", help="MISSION_START")
-    sub.add_parser("reboot", help="reboot the autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; refused while armed)")
-    s = sub.add_parser("goto", help="GUIDED: go to a point and keep station there (MAV_CMD_DO_REPOSITION)")
+    s = _command(sub, "download", help="download the mission (to FILE, format from its extension)",
+                       description="Download the vehicle's mission: printed, or written to FILE.")
+    s.add_argument("file", nargs="?", metavar="FILE",
+                   help="write it here (.plan, .waypoints, .toml or .csv, from the extension); default: print it")
+    _command(sub, "clear", help="clear the mission")
+    _command(sub, "arm", help="arm (waits up to --ready-timeout for the vehicle to be ready)")
+    _command(sub, "disarm", help="disarm (thrust to zero)")
+    s = _command(sub, "mode", help=f"set the flight mode ({', '.join(MODES)})")
+    s.add_argument("name", metavar="NAME", help=f"flight mode: {', '.join(MODES)} (ArduSub names)")
+    _command(sub, "start", help="MISSION_START")
+    _command(sub, "reboot", help="reboot the autopilot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; refused while armed)")
+    s = _command(sub, "goto", help="GUIDED: go to a point and keep station there (MAV_CMD_DO_REPOSITION)")
     s.add_argument("north", metavar="NORTH", help="metres north of home (latitude, degrees, with --global)")
     s.add_argument("east", metavar="EAST", help="metres east of home (longitude, degrees, with --global)")
     s.add_argument("depth", metavar="DEPTH", help="depth, metres (positive down)")
     s.add_argument("--global", dest="global_", action="store_true", help="NORTH EAST are latitude and longitude")
-    s = sub.add_parser("param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE | "
+    s = _command(sub, "param", help="parameters: list | get NAME | set NAME VALUE | save FILE | load FILE | "
                        "store (into the vehicle's persistent storage) | reset (all to the vehicle's defaults)")
-    s.add_argument("action", choices=["list", "get", "set", "save", "load", "store", "reset"])
-    s.add_argument("args", nargs="*")
-    s = sub.add_parser("run", help="upload, arm, AUTO, start; follow to completion and station keeping")
-    s.add_argument("file")
+    s.add_argument("action", choices=["list", "get", "set", "save", "load", "store", "reset"],
+                   help="list [PATTERN], get NAME, set NAME VALUE, save FILE, load FILE (.toml, or NAME VALUE "
+                        "lines), store, reset")
+    s.add_argument("args", nargs="*", metavar="ARG", help="the action's arguments")
+    s = _command(sub, "run", help="upload, arm, AUTO, start; follow to completion and station keeping")
+    s.add_argument("file", metavar="FILE", help="mission file: .plan, .waypoints, .toml or .csv")
     s.add_argument("--local", action="store_true", help="send local waypoints as MAV_FRAME_LOCAL_NED")
     s.add_argument("--station-keep", type=float, default=60.0, metavar="S",
                    help="station keeping after the last waypoint, vehicle time (default 60 s)")
     s.add_argument("--timeout", dest="run_timeout", type=float, default=None, metavar="S",
                    help="give up after S s of vehicle time (default from the path length)")
     s.add_argument("--disarm", action="store_true", help="disarm at the end")
-    s = sub.add_parser("log", help="record telemetry until Ctrl-C / SIGTERM (or --duration)")
-    s.add_argument("--out", required=True, metavar="FILE.tlog")
+    s = _command(sub, "log", help="record telemetry until Ctrl-C / SIGTERM (or --duration)")
+    s.add_argument("--out", required=True, metavar="FILE.tlog", help="the log to write (MAVLink .tlog)")
     s.add_argument("--csv", metavar="FILE", help="also write the main state as CSV")
-    s.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s (wall clock)")
+    s.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S s (wall clock; default: at Ctrl-C or SIGTERM)")
     s.add_argument("--flush-s", type=float, default=0.2, metavar="S",
                    help="write the buffered log to disk every S s (default 0.2; always on exit and on signals)")
-    s = sub.add_parser("plot", help="Fig. 7 from one or more .tlog files")
-    s.add_argument("tlogs", nargs="+")
-    s.add_argument("--out", required=True, metavar="FIG.png")
+    s = _command(sub, "plot", help="Fig. 7 from one or more .tlog files")
+    s.add_argument("tlogs", nargs="+", metavar="FILE.tlog", help="flight logs (auv-gcs --tlog, log, run, auv-sim)")
+    s.add_argument("--out", required=True, metavar="FIG.png", help="the figure to write (PNG)")
     s.add_argument("--labels", default=None, help="comma-separated run labels (default: file names)")
     s.add_argument("--mission", default=None, metavar="FILE",
                    help="draw the waypoints of this mission file (default: the mission uploaded in the log)")

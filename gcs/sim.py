@@ -33,7 +33,7 @@ from pathlib import Path
 import gcs  # noqa: F401
 from auv_common.child import ChildProcess
 from auv_common.cpu import allowed_cpus, idlest_cpu
-from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.cli import Parser, Terminated, UsageError, add_version, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -116,7 +116,9 @@ class RunSpec:
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
     p.add_argument("--mission", metavar="FILE", help="mission file (.plan, .waypoints, .toml, .csv); default Table 1")
-    p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both")
+    p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both",
+                   help="the controller flown: pid, lqr, or both (default: an LQR run and a PID run, each in fresh "
+                        "processes)")
     p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="plant and autopilot on the wall clock")
@@ -124,16 +126,23 @@ def build_parser() -> argparse.ArgumentParser:
                       help="lockstep pace cap: 0 = as fast as possible (default), 1 = real time "
                            "(default with --no-mission)")
     p.add_argument("--home", metavar="LAT,LON", help="vehicle home (default: the mission's, else 38.40,-9.30)")
-    p.add_argument("--station-keep", type=float, default=60.0, metavar="S", help="station keeping time (vehicle s)")
-    p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up a run after S vehicle seconds")
+    p.add_argument("--station-keep", type=float, default=60.0, metavar="S",
+                   help="station keeping after the last waypoint, vehicle s (default %(default)g, the paper's); the "
+                        "summary's station-keeping check asks for this long")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up a run after S vehicle seconds (default: the path length at 0.2 m/s, at least "
+                        "120 s, plus the station keeping)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="autopilot parameter (repeatable)")
     p.add_argument("--no-beta-compare", dest="beta_compare", action="store_false",
                    help="skip the extra runs with ALLOC_BETA=0")
     p.add_argument("--local", action="store_true", help="send the waypoints as MAV_FRAME_LOCAL_NED")
-    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading (default 0: north)")
+    p.add_argument("--heading-deg", type=float, default=0.0, metavar="DEG",
+                   help="initial heading, degrees (default 0: north)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the autopilot's, 50)")
     p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
-    p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
+    p.add_argument("--gcs-port", type=int, default=14550, metavar="P",
+                   help="with --no-mission: the UDP port the vehicle's ground-station link sends to (default "
+                        "%(default)d, QGroundControl's)")
     p.add_argument("--param-store", metavar="FILE",
                    help="with --no-mission: the autopilot keeps the parameters set over MAVLink in FILE")
     p.add_argument("--mission-store", metavar="FILE",
@@ -142,8 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pin plant and autopilot to CPU N (default: the idlest CPU at launch, when there are 2 or more)")
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
     p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
-                   help="wait this long for the vehicle's first heartbeat")
+                   help="wait this long for the vehicle's first heartbeat, and as long for it to be ready to "
+                        "arm (default %(default)g s)")
     p.add_argument("--quiet", action="store_true", help="no live progress")
+    add_version(p)
     return p
 
 
@@ -411,7 +422,10 @@ def _no_mission(a) -> int:
                 print(f"{PROG}: {why}", file=sys.stderr)
                 return 1
             time.sleep(0.2)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as e:   # how a vehicle left to a ground station is meant to end: 0
+        launcher.stop_all()
+        name = "SIGINT" if isinstance(e, KeyboardInterrupt) else signal.Signals(e.signum).name
+        print(f"{PROG}: stopped by {name}; children stopped", file=sys.stderr)
         return 0
     finally:
         launcher.stop_all()

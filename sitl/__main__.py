@@ -18,7 +18,7 @@ import sys
 
 import sitl  # noqa: F401  (MAVLink 2, common dialect)
 
-from auv_common.cli import Parser, parse
+from auv_common.cli import Parser, add_version, parse
 
 __all__ = ["main", "build_parser", "initial_state"]
 
@@ -108,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-states", metavar="FILE",
                    help="write every control step's state as binary records (int64 t_us, 12 float64)")
     p.add_argument("--quiet", action="store_true", help="no 'waiting for ...' lines on stderr")
+    add_version(p)
     return p
 
 

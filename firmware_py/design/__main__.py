@@ -1,10 +1,14 @@
 """python -m firmware_py.design: design the PID and LQR gains and write the gains file.
 
-    python -m firmware_py.design                      # paper models -> ./gains.toml
+    python -m firmware_py.design --out gains.toml     # paper models -> gains.toml
     python -m firmware_py.design --install            # ... -> the packaged firmware_py/config/data/gains.toml
     python -m firmware_py.design --from-sitl --out sitl-gains.toml
     python -m firmware_py.design --json --no-write    # the design document on stdout
     python -m firmware_py.design --report --plots figs
+
+Where the gains go is always said: ``--out FILE``, ``--install`` or ``--no-write``; ``--json`` or ``--report``
+alone write no gains file. With none of these the tool refuses at once (exit 2) instead of dropping a file into
+the working directory.
 
 Exit status: 0 designed (and written); 1 the design misses the acceptance (nothing written unless
 --force); 2 bad arguments, models unavailable or the file cannot be written (one-line message).
@@ -17,7 +21,7 @@ import math
 import sys
 from pathlib import Path
 
-from auv_common.cli import Parser, parse
+from auv_common.cli import Parser, add_version, parse
 
 PROG = "python -m firmware_py.design"
 
@@ -29,7 +33,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--u0", type=float, default=None,
                    help="operating surge speed of the plant's linearization, m/s (with --from-sitl; default 0.8)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--out", metavar="FILE", default=None, help="gains file to write (default ./gains.toml)")
+    where.add_argument("--out", metavar="FILE", default=None,
+                       help="gains file to write (one of --out, --install, --no-write is needed, unless --json or "
+                            "--report: then no gains file is written)")
     where.add_argument("--install", action="store_true",
                        help="write the packaged gains file the autopilot loads by default")
     where.add_argument("--no-write", action="store_true", help="write no gains file")
@@ -40,6 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write the gains file even if the acceptance fails")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip evaluating the gains on the other model (plant linearization or paper)")
+    add_version(p)
     return p
 
 
@@ -60,6 +67,11 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("--plots: empty directory name")
     if args.out is not None and not args.out.strip():
         return _fail("--out: empty file name")
+    if args.out is None and not (args.install or args.no_write):
+        if not (args.json or args.report):
+            return _fail("where should the gains go? give --out FILE, --install (the packaged file the autopilot "
+                         "loads) or --no-write (with --json or --report to see the design)")
+        args.no_write = True            # a design document or report asked for, no gains file
 
     # outputs are checked before the design runs, so a typo fails at once and nothing is half written
     plots_dir = args.plots if args.plots is not None else ("design-plots" if args.report else None)
@@ -69,9 +81,9 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as e:
             return _fail(f"--plots {plots_dir}: cannot create the directory: {e.strerror or e}")
     if not args.no_write and not args.install:
-        out_dir = Path(args.out or "gains.toml").parent
+        out_dir = Path(args.out).parent
         if not out_dir.is_dir():
-            return _fail(f"cannot write {args.out or 'gains.toml'}: directory {out_dir} does not exist")
+            return _fail(f"cannot write {args.out}: directory {out_dir} does not exist")
 
     from . import DesignError, ModelError, installed_gains_path, run_design, to_json, write_gains
     try:
@@ -100,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     if not result.passed and not args.force:
         print(f"{PROG}: no gains file written (use --force to write it anyway)", file=sys.stderr)
         return 1
-    path = installed_gains_path() if args.install else Path(args.out or "gains.toml")
+    path = installed_gains_path() if args.install else Path(args.out)
     try:
         write_gains(result, path)
     except OSError as e:

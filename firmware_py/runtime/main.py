@@ -27,7 +27,7 @@ import time
 import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
 from firmware_py.flight.modes import Mode
 
-from auv_common.cli import Parser, UsageError, fail
+from auv_common.cli import Parser, UsageError, add_version, fail
 
 __all__ = ["main", "build_parser", "MODE_NAMES", "DEFAULT_HOME", "DEFAULT_GCS_URL"]
 
@@ -82,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true",
                    help="check the command line and the files it names (gains, parameters, stores), then exit: "
                         "0, or 2 with the one-line error; no link is opened")
+    add_version(p)
     return p
 
 

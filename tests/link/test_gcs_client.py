@@ -218,9 +218,11 @@ def test_no_vehicle_is_a_one_line_error():
 
 
 @pytest.mark.parametrize("url, text", [
-    ("udpin:127.0.0.1:notaport", "cannot open udpin:127.0.0.1:notaport"),
-    ("/dev/no_such_tty,57600", "cannot open /dev/no_such_tty"),
-    ("/dev/no_such_tty,fast", "bad baud rate 'fast'"),
+    ("udpin:127.0.0.1:notaport", "--connect: 'udpin:127.0.0.1:notaport' is not PREFIX:HOST:PORT with a port in "
+                                 "1..65535"),
+    ("/dev/no_such_tty,57600", "--connect: '/dev/no_such_tty,57600' is neither udpin:/udpout:/tcp:HOST:PORT nor an "
+                               "existing serial device"),
+    ("/dev/no_such_tty,fast", "--connect: '/dev/no_such_tty,fast': baud rate 'fast' is not a positive integer"),
 ])
 def test_a_connection_that_cannot_open_is_a_usage_error(url, text):
     r = subprocess.run([PYTHON, "-m", "gcs", "--connect", url, "--timeout", "0.5", "arm"],

@@ -198,9 +198,12 @@ def test_unwritable_outputs_give_one_line_and_exit_2(tmp_path):
         assert not (tmp_path / "missing").exists()
 
 
-def test_default_output_is_gains_toml_in_the_working_directory(tmp_path, monkeypatch, capsys):
+def test_no_file_is_written_into_the_working_directory_unasked(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["--no-cross-check"]) == 0
+    assert main(["--no-cross-check"]) == 2                  # no destination: refused before the design runs
+    assert list(tmp_path.iterdir()) == []
+    assert "where should the gains go?" in capsys.readouterr().err
+    assert main(["--no-cross-check", "--out", "gains.toml"]) == 0
     assert load_gains(tmp_path / "gains.toml").source == "paper"
     assert "wrote gains.toml" in capsys.readouterr().err
 
