@@ -86,7 +86,7 @@ def test_a_second_no_mission_vehicle_on_one_port_is_refused(spawn, tmp_path):
                             f"auv-sim --no-mission vehicle (stop it, or choose another --gcs-port)")
     assert "started sitl" not in r.stdout and not (tmp_path / "b").exists()
     assert first.alive()
-    assert first.stop(signal.SIGINT) == 0
+    assert first.stop(signal.SIGTERM) == 0      # its normal end, as Ctrl-C (it used to be 143)
 
 
 def _gap_log(path, gap_from_s: float = 20.0, gap_to_s: float = 50.0):

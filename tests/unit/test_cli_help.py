@@ -110,3 +110,27 @@ def test_design_json_alone_prints_the_document_and_writes_no_gains_file(tmp_path
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["acceptance"]["passed"] is True
     assert list(tmp_path.iterdir()) == []
+
+
+def test_docs_design_values_are_the_parameter_defaults():
+    """docs/simulation.md's table of design values against the autopilot's parameter table (it gave ALLOC_BETA
+    0.02 where the code has 0.05)."""
+    from pathlib import Path
+
+    from firmware_py.config.gains import load_gains
+    from firmware_py.config.params import build_default_table
+    table = build_default_table(load_gains())
+    text = (Path(__file__).resolve().parents[2] / "docs" / "simulation.md").read_text()
+    section = text.split("## Design values the paper does not give", 1)[1].split("\n## ", 1)[0]
+    checked = 0
+    for row in section.splitlines():
+        cells = [c.strip() for c in row.strip().strip("|").split("|")]
+        if len(cells) < 3 or not cells[1].startswith("`"):
+            continue
+        names = re.findall(r"`([A-Z_]+)`", cells[1])
+        values = [float(re.match(r"[-+0-9.eE]+", v.strip()).group()) for v in cells[2].split(",")]
+        assert len(names) == len(values), row
+        for name, value in zip(names, values):
+            assert table.get(name) == pytest.approx(value, rel=1e-6), (name, value, table.get(name))
+            checked += 1
+    assert checked >= 7
