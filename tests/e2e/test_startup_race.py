@@ -106,9 +106,20 @@ def test_a_refusal_shows_the_text_sent_for_it(no_plant):
     assert ("Arming refused: no vehicle state (plant silent)", ack.result_param2) in texts
 
 
-def test_auv_gcs_goto_refused_names_the_reposition_reason(no_plant):
-    url = no_plant.url
-    no_plant.close()
+def test_auv_gcs_goto_refused_after_a_failsafe_names_the_reposition_reason(spawn):
+    """The ground station is lost while armed (SURFACE); the next ``auv-gcs goto`` brings "Ground station
+    regained, mode SURFACE" and a refusal of the point: the error shows the refusal's reason, not that text."""
+    sim_port, gcs_port = free_udp_port(), free_udp_port()
+    spawn([PYTHON, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{sim_port}", "--speedup", "1", "--quiet"],
+          name="sitl")
+    spawn([PYTHON, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{sim_port}", "--gcs",
+           f"udpout:127.0.0.1:{gcs_port}", "--param", "FS_GCS_ACTION=2", "--param", "FS_GCS_TIMEOUT=0.5"],
+          name="firmware")
+    url = f"udpin:127.0.0.1:{gcs_port}"
+    r = subprocess.run([PYTHON, "-m", "gcs", "--connect", url, "--timeout", "30", "arm"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    time.sleep(2.0)                                   # no ground station for 4 x FS_GCS_TIMEOUT: SURFACE
     r = subprocess.run([PYTHON, "-m", "gcs", "--connect", url, "--timeout", "20", "goto", "1e7", "0", "5"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 1, (r.stdout, r.stderr)
