@@ -10,6 +10,11 @@
   first waypoint otherwise (the mission protocol's own numbering, PX4's).
 - Commands (COMMAND_LONG, retried with ``confirmation`` until COMMAND_ACK): ``arm``, ``set_mode`` (ArduSub mode
   names), ``start_mission``, ``get_home``; parameters: ``param_list``, ``param_get``, ``param_set``.
+- ``arm`` waits for the vehicle to report itself ready (SYS_STATUS pre-arm check) and retries a temporarily
+  rejected arm, within ``wait_s``; a refusal's reason is the STATUSTEXT the vehicle sent for it (named by the
+  COMMAND_ACK's ``result_param2``, else a warning received between request and answer), never an unrelated
+  one (``refusal_reason``).
+- A listening UDP URL whose port another program holds is a ``ConnectError``; the port we hold is ours alone.
 - Every failure raises ``LinkError`` with a one-line reason (no vehicle, refused, timed out).
 
 Usage::
