@@ -212,9 +212,17 @@ def _check_children(a) -> None:
     parameter table's names and ranges, the loop and plant rates, the gains and vehicle files), both at once,
     before anything is flown: what they would refuse is a usage error here, not four failed flights."""
     sitl, fw = vehicle_args(a, None if a.no_mission else RunSpec("check", "pid", []), 1, "udpout:127.0.0.1:1", None)
-    procs = [subprocess.Popen(cmd + ["--check"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True) for cmd in (fw, sitl)]
-    errors = [p.communicate(timeout=120)[1] for p in procs]
+    procs = []
+    try:
+        for cmd in (fw, sitl):
+            procs.append(subprocess.Popen(cmd + ["--check"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.PIPE, text=True))
+        errors = [p.communicate(timeout=120)[1] for p in procs]
+    finally:
+        for p in procs:                 # interrupted or timed out: none is left behind
+            if p.poll() is None:
+                p.kill()
+                p.wait()
     for p, err in zip(procs, errors):
         if p.returncode != 0:
             lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -483,7 +491,6 @@ def _simulate(a) -> int:
         t0 = time.monotonic()
         ok, reason = fly_run(a, run, out)
         wall = time.monotonic() - t0
-        print(f"[{run.name}] {'ok' if ok else 'FAILED'}: {reason} ({wall:.1f} s wall)")
         tlog = out / f"flight-{run.name}.tlog"
         try:
             flights[run.name] = load_flight(tlog)
@@ -493,9 +500,9 @@ def _simulate(a) -> int:
         s["ok"], s["reason"], s["wall_s"] = ok, reason, round(wall, 2)
         summary[run.name] = s
         main_run = not run.name.endswith("_beta0")
-        unmet = _unmet(s)
-        if ok and unmet:                # flown to the end, but the log does not show what the paper requires
-            print(f"[{run.name}] FAIL: {unmet}")
+        unmet = _unmet(s)             # flown to the end, but the log may not show what the paper requires
+        print(f"[{run.name}] {'ok' if ok and not unmet else 'FAILED'}: {reason} ({wall:.1f} s wall)"
+              + (f"; {unmet}" if ok and unmet else ""), flush=True)
         if main_run and (not ok or unmet):
             failures.append(run.name)
     summary["conclusions"] = conclusions(summary)

@@ -105,12 +105,17 @@ def test_summary_judges_the_station_keeping_asked_for():
     import numpy as np
     t = np.arange(0.0, 12.0, 0.1)
     fl = Flight(path="x.tlog", t=t, t_wall=t, pos=np.zeros((len(t), 3)), waypoints=[(0.0, 0.0, 0.0, 0.0, 0.0)],
-                start_s=0.0, reached=[(1, 10.0)], end_s=float(t[-1]), params={"VEH_LENGTH": 2.4})
+                start_s=0.0, reached=[(1, 10.0)], end_s=float(t[-1]), params={"VEH_LENGTH": 2.4},
+                thrust_t=t, thrust_n=np.full((len(t), 4), 10.0), pitch_t=t, pitch_deg=np.zeros(len(t)))
     assert summarize(fl)["checks"]["station_keeping"] is False            # the paper's 60 s
     s = summarize(fl, station_keep_s=1.0)
     assert s["checks"]["station_keeping"] is True
     assert s["station_keeping"]["required_s"] == 1.0
-    assert summarize(fl, station_keep_s=5.0)["checks"]["station_keeping"] is False
+    short = summarize(fl, station_keep_s=5.0)
+    assert short["checks"]["station_keeping"] is False
+    from gcs.sim import _unmet                 # what auv-sim prints on the run's line and why the table says FAIL
+    assert _unmet(short) == "checks not met: station_keeping (1.9 s of 5 s, within 0.00 m of 5.80 m)"
+    assert _unmet(s) == ""
 
 
 def test_a_short_station_keeping_run_is_ok_in_its_result_and_its_table(tmp_path):
