@@ -21,6 +21,7 @@ import ctypes
 import datetime as _dt
 import json
 import math
+import re
 import signal
 import socket
 import subprocess
@@ -32,7 +33,7 @@ from pathlib import Path
 import gcs  # noqa: F401
 from auv_common.child import ChildProcess
 from auv_common.cpu import allowed_cpus, idlest_cpu
-from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.cli import Parser, Terminated, UsageError, add_version, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -77,6 +78,7 @@ class Launcher:
     def __init__(self):
         self.children: list[Child] = []
         self.expect_exit = False
+        self.reported: set[int] = set()
 
     def start(self, name: str, args: list[str], log_path: Path) -> Child:
         c = Child(name, args, log_path)
@@ -89,9 +91,11 @@ class Launcher:
             rc = c.poll()
             if rc is not None and not self.expect_exit:
                 tail = c.tail()
-                print(f"{PROG}: {c.name} (pid {c.pid}) exited with code {rc}; last output:", file=sys.stderr)
-                for ln in tail:
-                    print(f"  {c.name}| {ln}", file=sys.stderr)
+                if c.pid not in self.reported:      # the output once; the reason on every call
+                    self.reported.add(c.pid)
+                    print(f"{PROG}: {c.name} (pid {c.pid}) exited with code {rc}; last output:", file=sys.stderr)
+                    for ln in tail:
+                        print(f"  {c.name}| {ln}", file=sys.stderr)
                 return f"{c.name} exited with code {rc}" + (f": {tail[-1].strip()}" if tail else "")
         return None
 
@@ -112,7 +116,9 @@ class RunSpec:
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
     p.add_argument("--mission", metavar="FILE", help="mission file (.plan, .waypoints, .toml, .csv); default Table 1")
-    p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both")
+    p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both",
+                   help="the controller flown: pid, lqr, or both (default: an LQR run and a PID run, each in fresh "
+                        "processes)")
     p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="plant and autopilot on the wall clock")
@@ -120,16 +126,23 @@ def build_parser() -> argparse.ArgumentParser:
                       help="lockstep pace cap: 0 = as fast as possible (default), 1 = real time "
                            "(default with --no-mission)")
     p.add_argument("--home", metavar="LAT,LON", help="vehicle home (default: the mission's, else 38.40,-9.30)")
-    p.add_argument("--station-keep", type=float, default=60.0, metavar="S", help="station keeping time (vehicle s)")
-    p.add_argument("--timeout", type=float, default=None, metavar="S", help="give up a run after S vehicle seconds")
+    p.add_argument("--station-keep", type=float, default=60.0, metavar="S",
+                   help="station keeping after the last waypoint, vehicle s (default %(default)g, the paper's); the "
+                        "summary's station-keeping check asks for this long")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up a run after S vehicle seconds (default: the path length at 0.2 m/s, at least "
+                        "120 s, plus the station keeping)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="autopilot parameter (repeatable)")
     p.add_argument("--no-beta-compare", dest="beta_compare", action="store_false",
                    help="skip the extra runs with ALLOC_BETA=0")
     p.add_argument("--local", action="store_true", help="send the waypoints as MAV_FRAME_LOCAL_NED")
-    p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading (default 0: north)")
+    p.add_argument("--heading-deg", type=float, default=0.0, metavar="DEG",
+                   help="initial heading, degrees (default 0: north)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the autopilot's, 50)")
     p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
-    p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
+    p.add_argument("--gcs-port", type=int, default=14550, metavar="P",
+                   help="with --no-mission: the UDP port the vehicle's ground-station link sends to (default "
+                        "%(default)d, QGroundControl's)")
     p.add_argument("--param-store", metavar="FILE",
                    help="with --no-mission: the autopilot keeps the parameters set over MAVLink in FILE")
     p.add_argument("--mission-store", metavar="FILE",
@@ -138,8 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pin plant and autopilot to CPU N (default: the idlest CPU at launch, when there are 2 or more)")
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
     p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
-                   help="wait this long for the vehicle's first heartbeat")
+                   help="wait this long for the vehicle's first heartbeat, and as long for it to be ready to "
+                        "arm (default %(default)g s)")
     p.add_argument("--quiet", action="store_true", help="no live progress")
+    add_version(p)
     return p
 
 
@@ -154,10 +169,18 @@ def _parse_home(text: str) -> Home:
 
 
 def _validate(a) -> None:
-    for name in ("station_keep", "speedup", "timeout", "heartbeat_timeout"):
+    """Every argument, before any process starts: what the plant or the autopilot would refuse is refused here,
+    in one line (exit 2), instead of by children that exit or flights that fail."""
+    for name in ("station_keep", "speedup"):
         non_negative(f"--{name.replace('_', '-')}", getattr(a, name))
-    if a.rate is not None and not (math.isfinite(a.rate) and a.rate > 0):
-        raise UsageError(f"--rate must be positive, not {a.rate}")
+    for name in ("timeout", "heartbeat_timeout"):
+        v = getattr(a, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number of seconds, not {v}")
+    if not math.isfinite(a.heading_deg):
+        raise UsageError(f"--heading-deg must be finite, not {a.heading_deg}")
+    if a.cpu is not None and a.cpu < 0:
+        raise UsageError(f"--cpu {a.cpu}: must be a CPU index >= 0")
     for p in a.param:
         name, eq, val = p.partition("=")
         if not eq or not name.strip():
@@ -181,6 +204,30 @@ def _validate(a) -> None:
         a.home_obj = a.mission_obj.home
     else:
         a.home_obj = DEFAULT_HOME
+    _check_children(a)
+
+
+def _check_children(a) -> None:
+    """The plant's and the autopilot's own checks of the command lines a run gives them (``--check``: the
+    parameter table's names and ranges, the loop and plant rates, the gains and vehicle files), both at once,
+    before anything is flown: what they would refuse is a usage error here, not four failed flights."""
+    sitl, fw = vehicle_args(a, None if a.no_mission else RunSpec("check", "pid", []), 1, "udpout:127.0.0.1:1", None)
+    procs = []
+    try:
+        for cmd in (fw, sitl):
+            procs.append(subprocess.Popen(cmd + ["--check"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.PIPE, text=True))
+        errors = [p.communicate(timeout=120)[1] for p in procs]
+    finally:
+        for p in procs:                 # interrupted or timed out: none is left behind
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    for p, err in zip(procs, errors):
+        if p.returncode != 0:
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            text = lines[-1] if lines else f"exit code {p.returncode}"
+            raise UsageError(re.sub(r"^[\w.-]+: error: ", "", text))
 
 
 def _cpu(a) -> int | None:
@@ -265,14 +312,49 @@ def fly_run(a, run: RunSpec, out: Path) -> tuple[bool, str]:
             except LinkError:
                 pass
         res = fly_mission(client, a.mission_obj, local=a.local, station_keep_s=a.station_keep, timeout_s=a.timeout,
-                          progress=progress, check=launcher.check, home=a.home_obj)
-        return res.ok, res.reason
+                          progress=progress, check=launcher.check, home=a.home_obj,
+                          ready_timeout_s=a.heartbeat_timeout)
+        if res.ok:
+            return True, res.reason
+        return False, _child_reason(launcher) or res.reason
     except LinkError as e:
-        return False, str(e)
+        return False, _child_reason(launcher) or str(e)
     finally:
         client.close()
         launcher.stop_all()
         rec.close()
+
+
+def _child_reason(launcher: Launcher, grace_s: float = 0.5) -> str | None:
+    """A failed run's reason when a child has exited (its own last line and exit code), waiting ``grace_s`` for
+    an exit under way: what the vehicle said (a refused arm, silence) follows from it and would mislead."""
+    end = time.monotonic() + grace_s
+    while True:
+        why = launcher.check()
+        if why or time.monotonic() >= end:
+            return why
+        time.sleep(0.05)
+
+
+def _unmet(s: dict) -> str:
+    """The checks a run's summary does not meet, with the figures that fail them ("" when all are met)."""
+    if "error" in s:
+        return s["error"]
+    out = []
+    for name, passed in s.get("checks", {}).items():
+        if passed:
+            continue
+        if name == "station_keeping":
+            sk = s["station_keeping"]
+            out.append(f"station_keeping ({_f(sk['duration_s'], 1)} s of {sk['required_s']:g} s, within "
+                       f"{_f(sk['max_radius_m'], 2)} m of {_f(sk['neighbourhood_m'], 2)} m)")
+        elif name == "thrust_limits":
+            out.append(f"thrust_limits ({_f(s['min_thrust_n'], 1)}..{_f(s['max_thrust_n'], 1)} N)")
+        elif name == "pitch_limit":
+            out.append(f"pitch_limit ({_f(s['max_abs_pitch_deg'], 1)} deg)")
+        else:
+            out.append(name)
+    return ("checks not met: " + ", ".join(out)) if out else ""
 
 
 def _table(summary: dict) -> str:
@@ -315,6 +397,21 @@ def _conclusion_lines(c: dict) -> list[str]:
     return out
 
 
+def _claim_gcs_port(port: int) -> socket.socket:
+    """Hold the ground-station port of a ``--no-mission`` vehicle for this process: an abstract Unix socket named
+    after it (Linux; released when the process ends, however it ends). The vehicle's link only sends to the port,
+    so no bind would fail for a second vehicle; without this claim two vehicles would answer one ground station.
+    UsageError when another ``auv-sim --no-mission`` holds it."""
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        sock.bind(f"\0auv-sim-gcs-udp-127.0.0.1:{port}")
+    except OSError:
+        sock.close()
+        raise UsageError(f"--gcs-port {port}: UDP port {port} is already in use by another auv-sim --no-mission "
+                         f"vehicle (stop it, or choose another --gcs-port)") from None
+    return sock
+
+
 def _no_mission(a) -> int:
     launcher = Launcher()
     out = a.out_dir
@@ -333,7 +430,10 @@ def _no_mission(a) -> int:
                 print(f"{PROG}: {why}", file=sys.stderr)
                 return 1
             time.sleep(0.2)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as e:   # how a vehicle left to a ground station is meant to end: 0
+        launcher.stop_all()
+        name = "SIGINT" if isinstance(e, KeyboardInterrupt) else signal.Signals(e.signum).name
+        print(f"{PROG}: stopped by {name}; children stopped", file=sys.stderr)
         return 0
     finally:
         launcher.stop_all()
@@ -353,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         a = build_parser().parse_args(argv)
         _validate(a)
+        a.gcs_claim = _claim_gcs_port(a.gcs_port) if a.no_mission else None   # held until this process ends
         a.out_dir = _out_dir(a.out)
     except (UsageError, MissionFileError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
@@ -390,17 +491,19 @@ def _simulate(a) -> int:
         t0 = time.monotonic()
         ok, reason = fly_run(a, run, out)
         wall = time.monotonic() - t0
-        print(f"[{run.name}] {'ok' if ok else 'FAILED'}: {reason} ({wall:.1f} s wall)")
         tlog = out / f"flight-{run.name}.tlog"
         try:
             flights[run.name] = load_flight(tlog)
-            s = summarize(flights[run.name])
+            s = summarize(flights[run.name], station_keep_s=a.station_keep)
         except Exception as e:       # a log cut short by a crash: report, keep the other runs
             s = {"error": f"cannot read {tlog}: {e}"}
         s["ok"], s["reason"], s["wall_s"] = ok, reason, round(wall, 2)
         summary[run.name] = s
         main_run = not run.name.endswith("_beta0")
-        if main_run and (not ok or not all(s.get("checks", {"x": False}).values())):
+        unmet = _unmet(s)             # flown to the end, but the log may not show what the paper requires
+        print(f"[{run.name}] {'ok' if ok and not unmet else 'FAILED'}: {reason} ({wall:.1f} s wall)"
+              + (f"; {unmet}" if ok and unmet else ""), flush=True)
+        if main_run and (not ok or unmet):
             failures.append(run.name)
     summary["conclusions"] = conclusions(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
