@@ -266,6 +266,9 @@ class Telemetry:
             failing |= _SENSORS | _PREARM     # no fresh state: no sensors, and arming is refused unless forced
         if core.fault:
             failing |= _MOTORS | _PREARM      # the NaN guard holds the thrusters at zero
+        nav = getattr(link, "nav", None)
+        if nav is not None and nav.source and (not nav.aligned or nav.nav_lost):
+            failing |= _PREARM                # on the filter: arming refused until it is aligned (docs/navigation.md)
         control_enabled = _CONTROL if core.armed else 0
         load = link.perf.load if link.perf is not None else 0.0
         link.fast.send(

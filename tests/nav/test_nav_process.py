@@ -31,8 +31,10 @@ def test_arming_is_refused_until_the_filter_is_aligned(spawn, tmp_path):
     gcs, fw = _vehicle(spawn, tmp_path, ("--sensors", "typical"), ("--param", "NAV_ALIGN_TIME=3"))
     try:
         with pytest.raises(LinkError, match="TEMPORARILY_REJECTED"):
-            gcs.arm(True)
+            gcs.arm(True, wait_s=0.0)                             # at once: no waiting for readiness
         assert heard(gcs, "Arming refused: EKF not aligned (aligning", 3), list(gcs.statustexts)
+        assert gcs.ready_to_arm() is False                        # SYS_STATUS: the pre-arm check failing
+        assert gcs.wait_ready_to_arm(10.0)                        # ... until the filter is aligned
         # aligned after 3 s of IMU at rest: ESTIMATOR_STATUS says so, and arming goes through
         st = gcs.wait("ESTIMATOR_STATUS", 10.0, "ESTIMATOR_STATUS",
                       cond=lambda m: m.flags & mavlink.ESTIMATOR_ATTITUDE)
