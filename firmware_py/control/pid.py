@@ -22,6 +22,8 @@ from firmware_py.topics import AllocatorStatus, GuidanceSetpoint, VehicleState, 
 
 __all__ = ["Pid", "PidController"]
 
+_PI = math.pi
+
 
 class Pid:
     """One PID loop with back-calculation and conditional-integration anti-windup (cf. ArduPilot AC_PID)."""
@@ -129,7 +131,10 @@ class PidController:
                 self._speed_on = False
             w.tau1 = 0.0
         # heading PD on the wrapped error with the measured yaw rate (eqs. 13-14)
-        w.tau6 = self.heading.update(wrap_pi(sp.psi_r - st.psi), -st.r)
+        e = sp.psi_r - st.psi
+        if e > _PI or e < -_PI:                # wrap_pi is the identity inside [-pi, pi]: call it only outside
+            e = wrap_pi(e)
+        w.tau6 = self.heading.update(e, -st.r)
         # depth PD (eq. 17) on a clamped error; the rate is -dz/dt from the kinematics (derivative on measurement)
         ez = sp.z_r - st.z
         zmax = self.z_err_max
@@ -161,7 +166,12 @@ class PidController:
             self.pitch.integrate(status.tau5, dt_s, status.sat_pos_5, status.sat_neg_5)
 
     def bumpless_from(self, st: VehicleState, sp: GuidanceSetpoint, w: WrenchSetpoint) -> None:
-        """Preset the integrators so that the next output continues from ``w`` (slow path)."""
+        """Preset the integrators so that the next output continues from ``w`` (slow path).
+
+        The speed loop is preset only while it is on: off, its output is zero by rule, not by its integrator,
+        and a preset integrator would push the moment the loop turns on with zero error (the LQR's iu is
+        left at 0 in the same case).
+        """
         self.reset()
         self._speed_on = sp.speed_active
         sth, cth = math.sin(st.theta), math.cos(st.theta)
@@ -172,6 +182,6 @@ class PidController:
                 (self.depth, w.tau3, max(-self.z_err_max, min(self.z_err_max, sp.z_r - st.z)),
                  -(-st.u * sth + st.v * cth * sphi + st.w * cth * cphi), self.z_trim),
                 (self.pitch, w.tau5, sp.theta_r - st.theta, -(st.q * cphi - st.r * sphi), 0.0)):
-            if pid.ki > 0.0:
+            if pid.ki > 0.0 and (pid is not self.speed or sp.speed_active):
                 i = target - (ff + pid.kp * err + pid.kd * rate)
                 pid.i = max(-pid.imax, min(pid.imax, i))

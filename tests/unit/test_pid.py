@@ -192,3 +192,53 @@ def test_bumpless_preset_continues_the_integrating_loops():
     w = WrenchSetpoint()
     c.update(st, sp, w)
     assert w.tau1 == pytest.approx(55.0) and w.tau5 == pytest.approx(-12.0)
+
+
+def test_bumpless_with_the_speed_loop_off_presets_no_speed_integrator():
+    # the LQR's tau1 is 0 while the speed loop is off; a preset to "continue from 0" at u = 0.5 would store
+    # kp x 0.5 in the integrator, which pushes as soon as the speed loop turns on with zero error
+    c = controller()
+    st = VehicleState(u=0.5, valid=True)
+    sp = GuidanceSetpoint(u_d=0.0, speed_active=False)
+    c.bumpless_from(st, sp, WrenchSetpoint(tau1=0.0, tau5=-12.0))
+    assert c.speed.i == 0.0
+    w = WrenchSetpoint()
+    c.update(st, sp, w)
+    assert w.tau1 == 0.0
+    sp.speed_active, sp.u_d = True, 0.5              # on, with zero speed error: nothing to push
+    c.update(st, sp, w)
+    assert w.tau1 == 0.0
+
+
+def test_integrators_take_at_most_ctl_dt_max_per_step():
+    c = controller()
+    c.dt_max = 0.2
+    c.heading.ki = c.depth.ki = 2.0
+    st = VehicleState(z=1.0, psi=0.0, valid=True)
+    sp = GuidanceSetpoint(u_d=0.5, psi_r=0.1, z_r=1.5, speed_active=True)
+    w = WrenchSetpoint()
+    c.update(st, sp, w)
+    c.integrate(AllocatorStatus(tau1=w.tau1, tau3=w.tau3, tau5=w.tau5, tau6=w.tau6), 5.0)   # a 5 s gap
+    assert c.speed.i == pytest.approx(5.0 * 0.5 * 0.2)             # ki e dt_max, not ki e 5 s
+    assert c.heading.i == pytest.approx(2.0 * 0.1 * 0.2)
+    assert c.depth.i == pytest.approx(2.0 * 0.5 * 0.2)
+    assert c.pitch.i == 0.0                                          # no pitch error
+
+
+def test_heading_and_depth_integrators_remove_a_steady_error_and_stop_under_saturation():
+    c = controller()
+    c.heading.ki = 3.0
+    c.depth.ki = 4.0
+    st = VehicleState(z=2.0, psi=0.0, valid=True)
+    sp = GuidanceSetpoint(psi_r=0.2, z_r=2.5)
+    w = WrenchSetpoint()
+    for _ in range(100):                                             # 2 s, unsaturated
+        c.update(st, sp, w)
+        c.integrate(AllocatorStatus(tau3=w.tau3, tau6=w.tau6), 0.02)
+    assert c.heading.i == pytest.approx(3.0 * 0.2 * 2.0)
+    assert c.depth.i == pytest.approx(4.0 * 0.5 * 2.0)
+    c.update(st, sp, w)
+    assert w.tau6 == pytest.approx(60.0 * 0.2 + c.heading.i) and w.tau3 == pytest.approx(4.0 + 50 * 0.5 + c.depth.i)
+    i6, i3 = c.heading.i, c.depth.i
+    c.integrate(AllocatorStatus(tau3=w.tau3, tau6=w.tau6, sat_pos_3=True, sat_pos_6=True), 0.02)
+    assert (c.heading.i, c.depth.i) == (i6, i3)                     # saturated toward +: no growth
