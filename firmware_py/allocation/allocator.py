@@ -22,32 +22,43 @@ import numpy as np
 
 from firmware_py.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
 
-__all__ = ["Allocator", "exp_law", "mix_pair"]
+__all__ = ["Allocator", "exp_law", "mix_diff", "mix_common", "mix_pair"]
 
 
 def exp_law(tau1: float, tau6: float, beta: float) -> float:
-    """tau1' = tau1 exp(-beta |tau6|) (eq. 27); beta in 1/(N m)."""
-    return tau1 * math.exp(-beta * abs(tau6))
+    """tau1' = tau1 exp(-beta |tau6|) (eq. 27); beta in 1/(N m). ``exp_law(1.0, tau6, beta)`` is the factor."""
+    return tau1 * math.exp(-beta * (tau6 if tau6 >= 0.0 else -tau6))
 
 
-def mix_pair(common_n: float, diff_n: float, lo_n: float, hi_n: float):
+def mix_diff(diff_n: float, lo_n: float, hi_n: float) -> float:
+    """The differential thrust of a pair, limited to +-(hi - lo)/2 so that c +- d can fit (moment first), N."""
+    dmax = 0.5 * (hi_n - lo_n)
+    if diff_n > dmax:
+        return dmax
+    if diff_n < -dmax:
+        return -dmax
+    return diff_n
+
+
+def mix_common(common_n: float, d_n: float, lo_n: float, hi_n: float) -> float:
+    """The common thrust of a pair shifted into [lo + |d|, hi - |d|] (``d_n`` from ``mix_diff``), N."""
+    ad = d_n if d_n >= 0.0 else -d_n
+    if common_n > hi_n - ad:
+        return hi_n - ad
+    if common_n < lo_n + ad:
+        return lo_n + ad
+    return common_n
+
+
+def mix_pair(common_n: float, diff_n: float, lo_n: float, hi_n: float) -> tuple[float, float]:
     """Saturate one thruster pair, differential first: returns (c, d) with c +- d inside [lo, hi].
 
-    ``common_n`` is the per-thruster common thrust, ``diff_n`` the per-thruster differential (N).
+    ``common_n`` is the per-thruster common thrust, ``diff_n`` the per-thruster differential (N). The same
+    two steps ``Allocator.allocate`` flies, ``mix_diff`` then ``mix_common`` (it calls them one by one: a
+    tuple per call would allocate in the step).
     """
-    dmax = 0.5 * (hi_n - lo_n)
-    d = diff_n
-    if d > dmax:
-        d = dmax
-    elif d < -dmax:
-        d = -dmax
-    ad = abs(d)
-    c = common_n
-    if c > hi_n - ad:
-        c = hi_n - ad
-    elif c < lo_n + ad:
-        c = lo_n + ad
-    return c, d
+    d = mix_diff(diff_n, lo_n, hi_n)
+    return mix_common(common_n, d, lo_n, hi_n), d
 
 
 class Allocator:
@@ -83,67 +94,37 @@ class Allocator:
         """Thrusts for the demand ``w`` into ``out``, achieved modes and saturation flags into ``status``."""
         hi = self.fwd
         lo = -self.rev
-        dmax = 0.5 * (hi - lo)
         b = self.b
         a = self.a
-        tau1 = w.tau1
-        tau3 = w.tau3
-        tau5 = w.tau5
         tau6 = w.tau6
-        gain = math.exp(-self.beta * abs(tau6))
-        tau1p = tau1 * gain                                      # eq. (27)
-        # horizontal pair: X = T0 + T1, N = b (T0 - T1); the flags record which limit cut which mode
-        sp1 = sn1 = sp6 = sn6 = False
-        d = tau6 / (2.0 * b)
-        if d > dmax:
-            d = dmax
-            sp6 = True
-        elif d < -dmax:
-            d = -dmax
-            sn6 = True
-        ad = abs(d)
-        c = 0.5 * tau1p
-        if c > hi - ad:
-            c = hi - ad
-            sp1 = True
-        elif c < lo + ad:
-            c = lo + ad
-            sn1 = True
+        gain = exp_law(1.0, tau6, self.beta)                   # eq. (27): tau1' = gain tau1
+        c_in = 0.5 * (w.tau1 * gain)
+        # horizontal pair: X = T0 + T1, N = b (T0 - T1); a limit that cut a mode shows as output != input
+        d_in = tau6 / (2.0 * b)
+        d = mix_diff(d_in, lo, hi)
+        c = mix_common(c_in, d, lo, hi)
         t0 = c + d
         t1 = c - d
         status.tau1 = 2.0 * c
         status.tau6 = 2.0 * b * d
+        status.sat_pos_6 = d < d_in
+        status.sat_neg_6 = d > d_in
+        status.sat_pos_1 = c < c_in
+        status.sat_neg_1 = c > c_in
         # vertical pair: Z = T2 + T3, M = a (T3 - T2)
-        sp3 = sn3 = sp5 = sn5 = False
-        d = tau5 / (2.0 * a)
-        if d > dmax:
-            d = dmax
-            sp5 = True
-        elif d < -dmax:
-            d = -dmax
-            sn5 = True
-        ad = abs(d)
-        c = 0.5 * tau3
-        if c > hi - ad:
-            c = hi - ad
-            sp3 = True
-        elif c < lo + ad:
-            c = lo + ad
-            sn3 = True
+        c_in = 0.5 * w.tau3
+        d_in = w.tau5 / (2.0 * a)
+        d = mix_diff(d_in, lo, hi)
+        c = mix_common(c_in, d, lo, hi)
         t2 = c - d
         t3 = c + d
         status.tau3 = 2.0 * c
         status.tau5 = 2.0 * a * d
-        # feedback for anti-windup: the side on which each demand was cut (for tau1: tau1' of eq. 27)
-        status.surge_gain = gain
-        status.sat_pos_1 = sp1
-        status.sat_neg_1 = sn1
-        status.sat_pos_3 = sp3
-        status.sat_neg_3 = sn3
-        status.sat_pos_5 = sp5
-        status.sat_neg_5 = sn5
-        status.sat_pos_6 = sp6
-        status.sat_neg_6 = sn6
+        status.sat_pos_5 = d < d_in
+        status.sat_neg_5 = d > d_in
+        status.sat_pos_3 = c < c_in
+        status.sat_neg_3 = c > c_in
+        status.surge_gain = gain          # for anti-windup: sat_*_1 refer to tau1' of eq. (27)
         if out.thrust_n is not self._th_arr or out.command is not self._cmd_arr:
             self._bind(out)
         th = self._th

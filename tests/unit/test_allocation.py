@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.allocation.allocator import Allocator, exp_law, mix_pair
+from firmware_py.allocation.allocator import Allocator, exp_law, mix_common, mix_diff, mix_pair
 from firmware_py.topics import AllocatorStatus, ThrusterSetpoint, WrenchSetpoint
 
 A, B = 0.9, 0.5
@@ -104,3 +104,30 @@ def test_zero_is_exact():
     st, out = run(tau1=100.0, tau6=300.0)
     Allocator.zero(st, out)
     assert list(out.thrust_n) == [0.0] * 4 and list(out.command) == [0.0] * 4 and not any(flags(st))
+
+
+def test_exp_law_boundaries():
+    for tau6 in (0.0, 1e-300, 61.5, -61.5, 1e6):
+        assert exp_law(87.0, tau6, 0.0) == 87.0                  # beta = 0: no cut at all
+    assert exp_law(1.0, 0.0, 0.05) == 1.0                        # no yaw demand: no cut
+    assert exp_law(1.0, 1e6, 0.05) == 0.0                        # a huge yaw demand: all surge yields
+    assert exp_law(0.0, 40.0, 0.05) == 0.0 and exp_law(-10.0, 0.0, 0.05) == -10.0
+    assert exp_law(1.0, -20.0, 0.05) == exp_law(1.0, 20.0, 0.05) == pytest.approx(math.exp(-1.0))
+
+
+@pytest.mark.parametrize("common, diff, c, d", [
+    (120.0, 0.0, 120.0, 0.0), (121.0, 0.0, 120.0, 0.0), (-85.0, 0.0, -85.0, 0.0), (-86.0, 0.0, -85.0, 0.0),
+    (0.0, 102.5, 17.5, 102.5), (0.0, -102.5, 17.5, -102.5),      # full differential: the common mode pinned
+    (0.0, 300.0, 17.5, 102.5), (-50.0, -300.0, 17.5, -102.5),
+    (110.0, 10.0, 110.0, 10.0), (111.0, 10.0, 110.0, 10.0), (-75.0, 10.0, -75.0, 10.0), (-76.0, -10.0, -75.0, -10.0),
+    (1e9, -1e9, 17.5, -102.5), (-1e9, 1e9, 17.5, 102.5),
+])
+def test_mix_pair_saturates_at_the_plus_120_and_minus_85_limits(common, diff, c, d):
+    assert mix_pair(common, diff, -85.0, 120.0) == (c, d)
+    assert mix_diff(diff, -85.0, 120.0) == d and mix_common(common, d, -85.0, 120.0) == c
+    assert -85.0 <= c - d <= 120.0 and -85.0 <= c + d <= 120.0
+    # the allocator flies the same two steps: its thrusts and flags agree
+    st, out = run(tau1=2 * common, tau6=2 * B * diff)
+    assert (out.thrust_n[0], out.thrust_n[1]) == (pytest.approx(c + d), pytest.approx(c - d))
+    assert st.sat_pos_1 == (c < common) and st.sat_neg_1 == (c > common)
+    assert st.sat_pos_6 == (d < diff) and st.sat_neg_6 == (d > diff)
