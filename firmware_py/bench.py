@@ -199,7 +199,7 @@ class PlainNumpyCore(AutopilotCore):
         q = self.lqr
         ez = np.clip(s[2] - z_r, -q.z_err_max, q.z_err_max)
         x = np.array([s[6] - u_d, s[8], s[10], s[4] - theta_r, ez, self._iu_ith[0], self._iu_ith[1]])
-        lon = np.array([q.u_ff * u_d, q.z_trim, 0.0]) - self._k_lon @ x
+        lon = np.array([q.trim(u_d), q.z_trim, 0.0]) - self._k_lon @ x
         lat = -(self._k_lat @ np.array([s[7], s[11], wrap_pi(s[5] - psi_r)]))
         if not speed_on:
             lon[0] = 0.0

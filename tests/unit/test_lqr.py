@@ -120,3 +120,36 @@ def test_bumpless_preset_reproduces_tau1_and_tau5():
     w = WrenchSetpoint()
     ctl.update(st, sp, w)
     assert w.tau1 == pytest.approx(60.0) and w.tau5 == pytest.approx(-20.0)
+
+
+@pytest.mark.parametrize("field", ["u", "w", "q", "theta", "z", "v", "r", "psi"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_every_nonfinite_state_gives_a_zero_wrench(field, bad):
+    ctl = LqrController(np.ones((3, 7)), np.ones((1, 3)))
+    ctl.u_ff, ctl.u_ff2, ctl.z_trim = 5.0, 12.0, 3.0
+    st = VehicleState(valid=True)
+    setattr(st, field, bad)
+    w = WrenchSetpoint(tau1=5, tau3=5, tau5=5, tau6=5)
+    ctl.update(st, GuidanceSetpoint(u_d=0.5, speed_active=True), w)
+    assert (w.tau1, w.tau3, w.tau5, w.tau6) == (0.0, 0.0, 0.0, 0.0)     # lateral and longitudinal alike
+
+
+def test_nonfinite_setpoint_gives_a_zero_wrench():
+    ctl = LqrController(np.ones((3, 7)), np.ones((1, 3)))
+    for field in ("psi_r", "u_d", "z_r", "theta_r"):
+        sp = GuidanceSetpoint(speed_active=True)
+        setattr(sp, field, math.nan)
+        w = WrenchSetpoint(tau1=5, tau3=5, tau5=5, tau6=5)
+        ctl.update(VehicleState(valid=True), sp, w)
+        assert (w.tau1, w.tau3, w.tau5, w.tau6) == (0.0, 0.0, 0.0, 0.0), field
+
+
+def test_surge_trim_is_the_steady_drag_at_the_reference_speed():
+    ctl = LqrController(np.ones((3, 7)), np.zeros((1, 3)))
+    ctl.u_ff, ctl.u_ff2 = 5.0, 12.3295
+    w = WrenchSetpoint()
+    for u in (0.8, 0.3, -0.4):
+        st = VehicleState(u=u, valid=True)
+        ctl.update(st, GuidanceSetpoint(u_d=u, speed_active=True), w)       # on the reference, no integral
+        assert w.tau1 == pytest.approx(5.0 * u + 12.3295 * abs(u) * u)      # -(X_u + X_uu |u|) u
+        assert ctl.trim(u) == pytest.approx(w.tau1)
