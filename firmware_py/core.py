@@ -1,6 +1,7 @@
 """The autopilot core: vehicle state in, four thrusts out, in one allocation-free step.
 
-- ``AutopilotCore.step(dt_s)``: NaN guard -> guidance (eqs. 2-7) -> PID or LQR (eqs. 10-26) ->
+- ``AutopilotCore.step(dt_s)``: NaN guard -> guidance (eqs. 2-7; in STABILIZE and ALT_HOLD it shapes the pilot's
+  sticks into the references, the one writer of the setpoint) -> PID or LQR (eqs. 10-26) ->
   allocation (eq. 27, mixing, saturation) -> anti-windup with the achieved modes. Reads ``core.state``,
   writes ``core.setpoint``, ``core.wrench``, ``core.status`` and ``core.out`` in place.
 - Flight modes numbered as ArduSub numbers them (``Mode``); arming; the mission (local NED ``Waypoint``s);
@@ -30,7 +31,7 @@ from firmware_py.allocation.allocator import Allocator
 from firmware_py.control.lqr import LqrController
 from firmware_py.control.pid import PidController
 from firmware_py.gains import Gains
-from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance, wrap_pi
+from firmware_py.guidance.los import MAX_WAYPOINTS, Guidance
 from firmware_py.modes import Mode
 from firmware_py.params import PID_PARAM_MAP, ParamTable
 from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, ThrusterSetpoint, VehicleState,
@@ -39,6 +40,7 @@ from firmware_py.topics import (AllocatorStatus, GuidanceSetpoint, PilotInput, T
 __all__ = ["AutopilotCore", "Mode", "Waypoint", "MAX_WAYPOINTS", "CONTROLLERS"]
 
 CONTROLLERS = ("pid", "lqr")     # CTL_TYPE 0, 1
+_MANUAL = Mode.MANUAL
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +76,10 @@ class AutopilotCore:
         self.lqr = LqrController(gains.lqr_lon, gains.lqr_lat)
         self.alloc = Allocator()
         self._ctl = self.pid
+        self._ctl_update = self.pid.update
+        self._ctl_integrate = self.pid.integrate
+        self._guidance_update = self.guidance.update
+        self._allocate = self.alloc.allocate
         self.controller = "pid"
         self.mode = Mode.MANUAL
         self.armed = False
@@ -129,6 +135,9 @@ class AutopilotCore:
         g.sk_radius = p("SK_RADIUS")
         g.sk_hyst = p("SK_HYST")
         g.sk_brake = bool(p("SK_BRAKE"))
+        g.z_leash = p("PILOT_Z_LEASH")
+        g.psi_leash = math.radians(p("PILOT_HDG_LEASH"))
+        g.stop_s = p("PILOT_STOP_S")
         al = self.alloc
         al.a = p("THR_ARM_A")
         al.b = p("THR_ARM_B")
@@ -138,15 +147,14 @@ class AutopilotCore:
         tau6_max, tau5_max, f_min, f_max = al.authority()
         self._tau6_max, self._f_min, self._f_max = tau6_max, f_min, f_max      # MANUAL: full stick
         c = self.pid
-        gp = self.gains.pid
         c.speed.kp, c.speed.ki, c.speed.kd = p("PID_SPD_KP"), p("PID_SPD_KI"), 0.0
         c.speed.kb, c.speed.imax = p("PID_SPD_KB"), p("PID_SPD_IMAX")
         c.speed.out_min, c.speed.out_max = f_min, f_max
-        c.heading.kp, c.heading.ki, c.heading.kd = p("PID_HDG_KP"), gp["heading"].ki, p("PID_HDG_KD")
-        c.heading.kb, c.heading.imax = gp["heading"].kb, tau6_max
+        c.heading.kp, c.heading.ki, c.heading.kd = p("PID_HDG_KP"), p("PID_HDG_KI"), p("PID_HDG_KD")
+        c.heading.kb, c.heading.imax = p("PID_HDG_KB"), tau6_max
         c.heading.out_min, c.heading.out_max = -tau6_max, tau6_max
-        c.depth.kp, c.depth.ki, c.depth.kd = p("PID_DEP_KP"), gp["depth"].ki, p("PID_DEP_KD")
-        c.depth.kb, c.depth.imax = gp["depth"].kb, f_max
+        c.depth.kp, c.depth.ki, c.depth.kd = p("PID_DEP_KP"), p("PID_DEP_KI"), p("PID_DEP_KD")
+        c.depth.kb, c.depth.imax = p("PID_DEP_KB"), f_max
         c.depth.out_min, c.depth.out_max = f_min, f_max
         c.pitch.kp, c.pitch.ki, c.pitch.kd = p("PID_PIT_KP"), p("PID_PIT_KI"), p("PID_PIT_KD")
         c.pitch.kb, c.pitch.imax = p("PID_PIT_KB"), p("PID_PIT_IMAX")
@@ -156,6 +164,7 @@ class AutopilotCore:
         c.dt_max = p("CTL_DT_MAX")
         q = self.lqr
         q.u_ff = p("CTL_U_FF")
+        q.u_ff2 = p("CTL_U_FF_QUAD")
         q.z_trim = p("CTL_Z_TRIM")
         q.z_err_max = p("CTL_Z_ERR_MAX")
         q.iu_max = p("LQR_IU_MAX")
@@ -189,6 +198,8 @@ class AutopilotCore:
         else:
             new.reset()
         self._ctl = new
+        self._ctl_update = new.update          # bound once here, called in the step
+        self._ctl_integrate = new.integrate
         self.controller = name
 
     def reset(self) -> None:
@@ -252,7 +263,7 @@ class AutopilotCore:
             tx, ty, tz = self.guided_target if self.guided_target else (st.x, st.y, st.z)
             g.start_hold(st, tx, ty, tz)
         elif mode == Mode.ALT_HOLD:
-            g.start_depth(st, st.z)
+            g.start_depth(st, st.z, piloted=True)
         elif mode == Mode.SURFACE:
             g.start_depth(st, 0.0)
         elif mode == Mode.STABILIZE:
@@ -299,11 +310,10 @@ class AutopilotCore:
         """One control step for ``core.state`` (allocation-free). dt_s: time since the last step, s."""
         st = self.state
         self.out.time_us = st.time_us
-        mode = self.mode
         if not self.armed or not st.valid:
             self._stop()
             return
-        if mode == Mode.MANUAL:
+        if self.mode == _MANUAL:
             self._manual()
             return
         # NaN guard: a non-finite state or dt never reaches the thrusters
@@ -317,22 +327,10 @@ class AutopilotCore:
         if dt_s < 0.0:                 # time went backwards: start the controllers afresh
             self._stop()
             return
-        pilot = self.pilot
-        g = self.guidance
-        piloted = mode == Mode.STABILIZE or mode == Mode.ALT_HOLD
-        if piloted:
-            # the sticks move the held heading and depth and ask for a speed (ArduSub's pilot modes)
-            if pilot.yaw != 0.0:
-                g.psi_hold = wrap_pi(g.psi_hold + pilot.yaw * pilot.yaw_rate_rad_s * dt_s)
-            if pilot.heave != 0.0 and mode == Mode.ALT_HOLD:
-                z = g.tz - pilot.heave * pilot.climb_m_s * dt_s
-                g.tz = z if z > 0.0 else 0.0
-        g.update(st, self.setpoint, dt_s)
-        if piloted:
-            self.setpoint.u_d = pilot.surge * g.k_u                     # eq. (4)'s k_u is the full-stick speed
-        ctl = self._ctl
+        sp = self.setpoint
+        self._guidance_update(st, sp, dt_s, self.pilot)            # the sticks: STABILIZE, ALT_HOLD
         w = self.wrench
-        ctl.update(st, self.setpoint, w)
+        self._ctl_update(st, sp, w)
         s = w.tau1 + w.tau3 + w.tau5 + w.tau6
         if s - s != 0.0:
             self.fault = True
@@ -340,6 +338,7 @@ class AutopilotCore:
             self._stop()
             return
         self.fault = False
-        self.alloc.allocate(w, self.status, self.out)
-        ctl.integrate(self.status, dt_s)
+        status = self.status
+        self._allocate(w, status, self.out)
+        self._ctl_integrate(status, dt_s)
         self._active = True

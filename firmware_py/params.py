@@ -294,7 +294,7 @@ CORE_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("CTL_TYPE", 0.0, "", 0.0, 1.0, "Controller: 0 = PID (eqs. 10-19), 1 = LQR (eqs. 20-26)", True),
     ParamDef("CTL_Z_ERR_MAX", 1.5, "m", 0.1, 100.0, "Clamp of the depth error fed to the depth loop (keeps pitch within limits)"),
     ParamDef("CTL_Z_TRIM", 0.0, "N", -500.0, 500.0, "Heave feed-forward against residual buoyancy (positive down)"),
-    ParamDef("CTL_U_FF", 24.7, "N s/m", 0.0, 1000.0, "LQR surge trim: tau1_0 = CTL_U_FF x u_d (eq. 9 steady state)"),
+    ParamDef("CTL_U_FF", 5.0, "N s/m", 0.0, 1000.0, "LQR surge trim, linear part: tau1_0 = CTL_U_FF u_d + CTL_U_FF_QUAD abs(u_d) u_d (the steady drag, -X_u)"),
     ParamDef("CTL_DT_MAX", 0.2, "s", 0.001, 10.0, "Longest step the integrators accept (a longer dt is clamped)"),
     # PID gains: the defaults here are placeholders; build_default_table takes them from the gains file
     ParamDef("PID_SPD_KP", 136.0, "N s/m", 0.0, 1e5, "Speed PI proportional gain (eq. 10)"),
@@ -313,13 +313,24 @@ CORE_PARAMS: tuple[ParamDef, ...] = (
     # LQR integrator limits (eqs. 22-23)
     ParamDef("LQR_IU_MAX", 20.0, "m", 0.0, 1e4, "Limit of the LQR surge integrator int(u - u_d) (eq. 22)"),
     ParamDef("LQR_ITH_MAX", 5.0, "rad s", 0.0, 1e4, "Limit of the LQR pitch integrator int(theta - theta_r) (eq. 23)"),
+    # appended (issue 11): the heading and depth loops' integrators, the LQR's quadratic surge trim, the pilot's leashes
+    ParamDef("PID_HDG_KI", 0.0, "N m/(rad s)", 0.0, 1e5, "Heading loop integral gain (0: the paper's PD, eq. 13)"),
+    ParamDef("PID_HDG_KB", 1.0, "1/s", 0.0, 50.0, "Heading loop back-calculation gain (anti-windup)"),
+    ParamDef("PID_DEP_KI", 0.0, "N/(m s)", 0.0, 1e5, "Depth loop integral gain (0: the paper's PD, eq. 17)"),
+    ParamDef("PID_DEP_KB", 1.0, "1/s", 0.0, 50.0, "Depth loop back-calculation gain (anti-windup)"),
+    ParamDef("CTL_U_FF_QUAD", 12.3295, "kg/m", 0.0, 1000.0, "LQR surge trim, quadratic part (the steady drag, -X_uu); see CTL_U_FF"),
+    ParamDef("PILOT_Z_LEASH", 1.0, "m", 0.1, 20.0, "ALT_HOLD: the heave stick moves the held depth at most this far beyond the vehicle's"),
+    ParamDef("PILOT_HDG_LEASH", 30.0, _DEG, 1.0, 180.0, "STABILIZE, ALT_HOLD: the yaw stick moves the held heading at most this far ahead of the vehicle's"),
+    ParamDef("PILOT_STOP_S", 0.25, "s", 0.0, 5.0, "Stick released: the held heading/depth is reset to the vehicle's plus its rate times this"),
 )
 
 # Gains-file entries behind the PID_* parameters: (parameter, loop, key).
 PID_PARAM_MAP: tuple[tuple[str, str, str], ...] = (
     ("PID_SPD_KP", "speed", "kp"), ("PID_SPD_KI", "speed", "ki"), ("PID_SPD_KB", "speed", "kb"),
-    ("PID_HDG_KP", "heading", "kp"), ("PID_HDG_KD", "heading", "kd"),
-    ("PID_DEP_KP", "depth", "kp"), ("PID_DEP_KD", "depth", "kd"),
+    ("PID_HDG_KP", "heading", "kp"), ("PID_HDG_KI", "heading", "ki"), ("PID_HDG_KD", "heading", "kd"),
+    ("PID_HDG_KB", "heading", "kb"),
+    ("PID_DEP_KP", "depth", "kp"), ("PID_DEP_KI", "depth", "ki"), ("PID_DEP_KD", "depth", "kd"),
+    ("PID_DEP_KB", "depth", "kb"),
     ("PID_PIT_KP", "pitch", "kp"), ("PID_PIT_KI", "pitch", "ki"), ("PID_PIT_KD", "pitch", "kd"),
     ("PID_PIT_KB", "pitch", "kb"),
 )

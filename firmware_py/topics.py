@@ -5,7 +5,7 @@
 - ``WrenchSetpoint``    control -> allocation             (written by the active controller)
 - ``AllocatorStatus``   allocation -> control anti-windup (written by allocation)
 - ``ThrusterSetpoint``  saturation -> hal                 (written by allocation; the only source of thrusts)
-- ``PilotInput``        ground-station link -> core       (MANUAL_CONTROL sticks, neutral when stale)
+- ``PilotInput``        ground-station link -> core, guidance (MANUAL_CONTROL sticks, neutral when stale)
 - ``Health``            links -> ground-station link      (plant and ground-station link state, failsafe bits)
 
 Each topic has exactly one writer; readers never mutate it. Scalars are plain floats so that the
@@ -62,9 +62,10 @@ class GuidanceSetpoint:
 class PilotInput:
     """The pilot's sticks (MANUAL_CONTROL), normalized to [-1, 1]; all zero (neutral) when there is no pilot.
 
-    The link writes it; the core reads it in MANUAL (the sticks are the wrench), STABILIZE and ALT_HOLD (the sticks
-    move the references at ``yaw_rate_rad_s`` and ``climb_m_s``, surge is a speed demand). Rates are the link's
-    parameters (PILOT_YAW_RATE, PILOT_CLIMB), so the core needs none of its own.
+    The link writes it; the core reads it in MANUAL (the sticks are the wrench), guidance in STABILIZE and ALT_HOLD
+    (the sticks move the held references at ``yaw_rate_rad_s`` and ``climb_m_s``, on a leash to the vehicle;
+    surge is a speed demand). Rates are the link's parameters (PILOT_YAW_RATE, PILOT_CLIMB); the leashes are the
+    core's (PILOT_Z_LEASH, PILOT_HDG_LEASH, PILOT_STOP_S).
     """
     surge: float = 0.0        # forward +
     heave: float = 0.0        # up + (ArduSub throttle above its 500 centre)

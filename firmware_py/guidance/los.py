@@ -6,7 +6,10 @@
 - ``accepted``: circle of acceptance (eq. 3) and depth tolerance (eq. 6).
 - ``wrap_pi``: the yaw-error wrap of eq. (14).
 - ``Guidance``: sequencing over a mission held in preallocated storage, the reached-waypoint event,
-  hold times, and station keeping with hysteresis at the final waypoint (eq. 7) or about a fixed point.
+  hold times, and station keeping with hysteresis at the final waypoint (eq. 7) or about a fixed point;
+  in the piloted modes (STABILIZE, ALT_HOLD) the pilot's sticks shape the references: surge stick -> speed,
+  yaw stick -> held heading, heave stick -> held depth, each target on a leash to the vehicle and reset to
+  the vehicle's stopping point when its stick is released (ArduSub's pilot modes).
 
 Choices where the paper is ambiguous or wrong are in ``docs/guidance.md``. ``Guidance.update`` allocates
 nothing: scalars are plain floats, the mission lives in preallocated lists, no tuples are built.
@@ -16,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from firmware_py.topics import GuidanceSetpoint, VehicleState
+from firmware_py.topics import GuidanceSetpoint, PilotInput, VehicleState
 
 __all__ = ["los_heading", "speed_law", "diving_los", "accepted", "wrap_pi", "Guidance", "MAX_WAYPOINTS"]
 
@@ -37,7 +40,7 @@ def speed_law(d_m: float, k_u: float, k_s: float) -> float:
     Zero at d = 0, k_u / 3 at d = k_s, tending to k_u as d grows; odd in d (so a negative d, as eq. 7 gives
     inside the neighbourhood, would ask for reverse: callers pass d >= 0).
     """
-    return k_u * math.asin(d_m / (abs(d_m) + k_s)) * _TWO_OVER_PI
+    return k_u * math.asin(d_m / ((d_m if d_m >= 0.0 else -d_m) + k_s)) * _TWO_OVER_PI
 
 
 def diving_los(z: float, z_k: float, d_m: float, theta_max_rad: float) -> float:
@@ -57,7 +60,7 @@ def diving_los(z: float, z_k: float, d_m: float, theta_max_rad: float) -> float:
 
 def accepted(d_m: float, dz_m: float, radius_m: float, depth_tol_m: float) -> bool:
     """Waypoint accepted: inside the circle of acceptance (eq. 3) and within the depth tolerance (eq. 6)."""
-    return d_m <= radius_m and abs(dz_m) < depth_tol_m
+    return d_m <= radius_m and (dz_m if dz_m >= 0.0 else -dz_m) < depth_tol_m
 
 
 def wrap_pi(a: float) -> float:
@@ -89,11 +92,16 @@ class Guidance:
         g = Guidance()
         g.set_mission([(x, y, z, radius_m, hold_s), ...])   # slow path; restarts at index 0
         g.start_mission(state)                               # leg 0 starts where the vehicle is
-        g.update(state, setpoint, dt_s)                      # every step; writes setpoint in place
+        g.update(state, setpoint, dt_s, pilot)               # every step; writes setpoint in place
+
+    Guidance is the only writer of the setpoint and of its own hold state (``psi_hold``, ``tz``); in the piloted
+    modes (``start_depth(..., piloted=True)`` for ALT_HOLD, ``start_attitude`` for STABILIZE) it reads the
+    ``PilotInput`` passed to ``update``.
 
     Parameters (plain attributes, written by the core from the parameter table): ``k_u``, ``k_s``,
     ``radius_default`` (m), ``depth_tol`` (m), ``theta_max`` (rad), ``sk_radius`` (m, 0: the
-    waypoint's circle), ``sk_hyst`` (m), ``sk_brake`` (bool).
+    waypoint's circle), ``sk_hyst`` (m), ``sk_brake`` (bool), ``z_leash`` (m), ``psi_leash`` (rad),
+    ``stop_s`` (s).
 
     The acceptance event: ``reached_count`` grows by one and ``last_reached_seq`` is set the step a waypoint
     is accepted (eq. 6); ``complete`` turns True when the last one is.
@@ -116,6 +124,9 @@ class Guidance:
         self.sk_radius = 0.0
         self.sk_hyst = 1.0
         self.sk_brake = True
+        self.z_leash = 1.0           # piloted depth target: at most this far beyond the vehicle, m
+        self.psi_leash = math.radians(30.0)   # piloted heading target: at most this far ahead, rad
+        self.stop_s = 1.0            # stick released: target = vehicle + rate x stop_s (its stopping point), s
         # state
         self.mode = G_IDLE
         self.seq = 0
@@ -134,6 +145,9 @@ class Guidance:
         self.ty = 0.0
         self.tz = 0.0
         self.hold_radius = 0.0       # G_HOLD neighbourhood (0: sk_radius or radius_default)
+        self.piloted = False         # G_DEPTH / G_ATTITUDE take the pilot's sticks (ALT_HOLD, STABILIZE)
+        self.yawing = False          # the yaw stick was off neutral last step
+        self.climbing = False        # the heave stick was off neutral last step
 
     # ----- slow path -----
     def set_mission(self, items: Sequence[Sequence[float]]) -> None:
@@ -165,11 +179,13 @@ class Guidance:
     def start_mission(self, st: VehicleState) -> None:
         """Enter G_MISSION; the active leg starts at the vehicle's position."""
         self.mode = G_MISSION
+        self.piloted = False
         self._set_leg(st.x, st.y)
 
     def start_hold(self, st: VehicleState, x: float, y: float, z: float, radius_m: float = 0.0) -> None:
         """Enter G_HOLD: station keeping about (x, y, z), heading held at the current one."""
         self.mode = G_HOLD
+        self.piloted = False
         self.tx, self.ty, self.tz = float(x), float(y), float(z)
         self.hold_radius = float(radius_m)
         self.leg_x0 = st.x
@@ -178,18 +194,27 @@ class Guidance:
         self.inside = d <= self._hold_r()
         self.psi_hold = st.psi
 
-    def start_depth(self, st: VehicleState, z: float) -> None:
-        """Enter G_DEPTH: hold the current heading and depth z, no surge."""
+    def start_depth(self, st: VehicleState, z: float, piloted: bool = False) -> None:
+        """Enter G_DEPTH: hold the current heading and depth z, no surge; ``piloted``: the sticks move them."""
         self.mode = G_DEPTH
         self.tz = float(z)
         self.psi_hold = st.psi
+        self._pilot_start(piloted)
 
     def start_attitude(self, st: VehicleState) -> None:
+        """Enter G_ATTITUDE (STABILIZE): hold the current heading, pitch level; the yaw and surge sticks act."""
         self.mode = G_ATTITUDE
         self.psi_hold = st.psi
+        self._pilot_start(True)
 
     def idle(self) -> None:
         self.mode = G_IDLE
+        self.piloted = False
+
+    def _pilot_start(self, piloted: bool) -> None:
+        self.piloted = bool(piloted)
+        self.yawing = False
+        self.climbing = False
 
     def radius(self, i: int) -> float:
         r = self._wr[i]
@@ -201,8 +226,8 @@ class Guidance:
         return self.sk_radius if self.sk_radius > 0.0 else self.radius_default
 
     # ----- hot path -----
-    def update(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
-        """Write the setpoint for this step (allocation-free)."""
+    def update(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None = None) -> None:
+        """Write the setpoint for this step (allocation-free); ``pilot``: the sticks, read in the piloted modes."""
         mode = self.mode
         if mode == G_MISSION and self.n > 0:
             self._mission(st, sp, dt_s)
@@ -212,13 +237,17 @@ class Guidance:
             sp.station_keeping = True
             sp.complete = False
         else:
+            u_d = 0.0
+            if self.piloted and pilot is not None:
+                self._pilot(st, pilot, dt_s, mode == G_DEPTH)
+                u_d = pilot.surge * self.k_u              # eq. (4)'s k_u is the full-stick speed
             if mode == G_DEPTH:
                 sp.z_r = self.tz
             else:
                 sp.z_r = st.z
             sp.psi_r = self.psi_hold
             sp.theta_r = 0.0
-            sp.u_d = 0.0
+            sp.u_d = u_d
             sp.speed_active = mode == G_DEPTH or mode == G_ATTITUDE
             sp.station_keeping = False
             sp.seq = -1
@@ -226,19 +255,68 @@ class Guidance:
             sp.xtrack_m = 0.0
             sp.complete = False
 
+    def _pilot(self, st: VehicleState, pilot: PilotInput, dt_s: float, depth: bool) -> None:
+        """The sticks move the held heading (and, with ``depth``, the held depth); docs/guidance.md.
+
+        A stick off neutral moves its target at the stick's rate, but never further than the leash beyond the
+        vehicle in the stick's direction (a target the vehicle cannot follow would run away from it). The
+        step a stick returns to neutral, its target is reset to the vehicle's stopping point, the vehicle's
+        position plus its rate times ``stop_s``, and held there.
+        """
+        yaw = pilot.yaw
+        if yaw != 0.0:
+            h = wrap_pi(self.psi_hold + yaw * pilot.yaw_rate_rad_s * dt_s)
+            e = wrap_pi(h - st.psi)
+            lim = self.psi_leash
+            if yaw > 0.0:
+                if e > lim:                            # beyond the leash ahead: keep it there (or where it was)
+                    h = self.psi_hold if wrap_pi(self.psi_hold - st.psi) > lim else wrap_pi(st.psi + lim)
+            elif e < -lim:
+                h = self.psi_hold if wrap_pi(self.psi_hold - st.psi) < -lim else wrap_pi(st.psi - lim)
+            self.psi_hold = h
+            self.yawing = True
+        elif self.yawing:
+            self.yawing = False
+            # psi_dot = (q sin(phi) + r cos(phi)) / cos(theta), the Euler kinematics
+            psi_dot = (st.q * math.sin(st.phi) + st.r * math.cos(st.phi)) / math.cos(st.theta)
+            self.psi_hold = wrap_pi(st.psi + psi_dot * self.stop_s)
+        if not depth:
+            return
+        heave = pilot.heave
+        if heave != 0.0:
+            z = self.tz - heave * pilot.climb_m_s * dt_s     # up stick (+) is -z (NED)
+            lim = self.z_leash
+            if heave < 0.0:
+                if z > st.z + lim:
+                    z = self.tz if self.tz > st.z + lim else st.z + lim
+            elif z < st.z - lim:
+                z = self.tz if self.tz < st.z - lim else st.z - lim
+            self.tz = z if z > 0.0 else 0.0
+            self.climbing = True
+        elif self.climbing:
+            self.climbing = False
+            sth = math.sin(st.theta)
+            cth = math.cos(st.theta)
+            z_dot = -st.u * sth + (st.v * math.sin(st.phi) + st.w * math.cos(st.phi)) * cth
+            z = st.z + z_dot * self.stop_s
+            self.tz = z if z > 0.0 else 0.0
+
     def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
         i = self.seq
         x = st.x
         y = st.y
         z = st.z
-        dx = self._wx[i] - x
-        dy = self._wy[i] - y
+        x_k = self._wx[i]
+        y_k = self._wy[i]
+        z_k = self._wz[i]
+        dx = x_k - x
+        dy = y_k - y
         d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
         if not self.holding and not self.complete:
             rho = self._wr[i]
             if rho <= 0.0:
                 rho = self.radius_default
-            if d <= rho and abs(self._wz[i] - z) < self.depth_tol:              # eqs. (3), (6)
+            if accepted(d, z_k - z, rho, self.depth_tol):                       # eqs. (3), (6)
                 self.reached_count += 1
                 self.last_reached_seq = i
                 last = i == self.n - 1
@@ -251,11 +329,14 @@ class Guidance:
                 else:
                     self._advance(i)
                     i = self.seq
-                    dx = self._wx[i] - x
-                    dy = self._wy[i] - y
+                    x_k = self._wx[i]
+                    y_k = self._wy[i]
+                    z_k = self._wz[i]
+                    dx = x_k - x
+                    dy = y_k - y
                     d = math.sqrt(dx * dx + dy * dy)
         if self.holding:
-            self._keep(st, sp, self._wx[i], self._wy[i], self._wz[i], self._sk_r(i))
+            self._keep(st, sp, x_k, y_k, z_k, self._sk_r(i))
             sp.station_keeping = self.complete
             if not self.complete:
                 self.hold_left_s -= dt_s
@@ -263,12 +344,9 @@ class Guidance:
                     self.holding = False
                     self._advance(i)
         else:
-            z_k = self._wz[i]
-            sp.psi_r = math.atan2(dy, dx)                      # eq. (2)
-            sp.u_d = self.k_u * math.asin(d / (d + self.k_s)) * _TWO_OVER_PI    # eq. (4)
-            t = -math.atan2(z_k - z, d)                        # eq. (5) in NED, planar distance (diving_los)
-            tmax = self.theta_max
-            sp.theta_r = tmax if t > tmax else (-tmax if t < -tmax else t)
+            sp.psi_r = los_heading(x, y, x_k, y_k)                          # eq. (2)
+            sp.u_d = speed_law(d, self.k_u, self.k_s)                       # eq. (4)
+            sp.theta_r = diving_los(z, z_k, d, self.theta_max)              # eq. (5) in NED, planar distance
             sp.z_r = z_k
             sp.speed_active = True
             sp.station_keeping = False
@@ -321,8 +399,8 @@ class Guidance:
             dkf = d - r + self.sk_hyst
             if dkf < 0.0:
                 dkf = 0.0
-            sp.psi_r = math.atan2(dy, dx)
-            sp.u_d = self.k_u * math.asin(dkf / (dkf + self.k_s)) * _TWO_OVER_PI
+            sp.psi_r = los_heading(st.x, st.y, tx, ty)                      # eq. (2)
+            sp.u_d = speed_law(dkf, self.k_u, self.k_s)                     # eq. (4) on d_k - R + hyst
             sp.theta_r = diving_los(st.z, tz, d, self.theta_max)
             sp.speed_active = True
 

@@ -4,9 +4,10 @@
   convention: above 500 is up); ``y`` (sway) is not actuated on this vehicle (no lateral thruster) and
   ignored; an axis sent as INT16_MAX is "not used" (MAVLink) and reads neutral. Values outside the ranges are
   clamped; the buttons are ignored.
-- MANUAL: the sticks are the wrench, at full authority at full stick (``core._manual``). STABILIZE and ALT_HOLD:
-  surge is a speed demand up to WP_KU, yaw turns the held heading at up to PILOT_YAW_RATE, heave (ALT_HOLD)
-  moves the held depth at up to PILOT_CLIMB. The other modes ignore the sticks.
+- MANUAL: the sticks are the wrench, at full authority at full stick (``core._manual``). STABILIZE and ALT_HOLD
+  (shaped by guidance): surge is a speed demand up to WP_KU, yaw turns the held heading at up to PILOT_YAW_RATE,
+  heave (ALT_HOLD) moves the held depth at up to PILOT_CLIMB, each on its leash to the vehicle and reset to the
+  vehicle's stopping point at release (docs/guidance.md). The other modes ignore the sticks.
 - Pilot loss: no MANUAL_CONTROL for PILOT_TIMEOUT (wall) seconds sets the sticks to neutral (ArduSub's
   FS_PILOT_INPUT, "neutral"), said once in a STATUSTEXT; the next MANUAL_CONTROL takes over again.
 - Only the ground station the vehicle follows is a pilot: MANUAL_CONTROL must name this vehicle as target.

@@ -1,5 +1,6 @@
 """A pilot on the sticks against the real plant (lockstep): MANUAL_CONTROL forward in MANUAL drives the vehicle
-north, neutral sticks give zero thrust, and in ALT_HOLD the heave stick takes it down while heading is held."""
+north, neutral sticks give zero thrust, and in ALT_HOLD the heave stick takes it down while heading is held; at
+release the vehicle stops near the depth where the stick was released and holds it."""
 from __future__ import annotations
 
 import time
@@ -47,7 +48,9 @@ def test_sticks_drive_the_vehicle(spawn):
         assert list(out.actuator[:4]) == [0.0, 0.0, 0.0, 0.0]
         c.set_mode("ALT_HOLD")
         before, _ = _fly(c, 1.0)
-        pos, _ = _fly(c, 15.0, z=0)                           # full down stick: 0.5 m/s on the held depth
-        assert pos.z - before.z > 1.0, (before.z, pos.z)      # the depth loop follows (1.9 m here)
-        held, _ = _fly(c, 10.0)                               # stick released: the depth is held, no surfacing
-        assert held.z > pos.z - 0.5, (pos.z, held.z)
+        pos, _ = _fly(c, 15.0, z=0)                           # full down stick: the held depth on its leash
+        assert pos.z - before.z > 1.0, (before.z, pos.z)      # the vehicle dives (1.4 m here)
+        held, _ = _fly(c, 20.0)                               # stick released at pos.z
+        assert abs(held.z - pos.z) < 0.5, (pos.z, held.z)     # it stops near the release depth (no runaway)
+        later, _ = _fly(c, 5.0)
+        assert abs(later.z - held.z) < 0.1, (held.z, later.z) # and holds it

@@ -272,7 +272,11 @@ def test_stabilize_and_alt_hold_sticks_move_the_references():
     assert g.tz == pytest.approx(4.5)                        # full up stick: 0.5 m/s for 1 s
     assert core.setpoint.u_d == pytest.approx(0.5 * 0.8)     # half stick: half of WP_KU
     assert core.setpoint.z_r == pytest.approx(4.5) and core.setpoint.psi_r == pytest.approx(g.psi_hold)
-    for _ in range(500):                                     # 10 s more up: stops at the surface
+    for _ in range(500):                                     # 10 s more up, the vehicle still at 5 m:
+        core.step(0.02)
+    assert g.tz == pytest.approx(4.0)                        # the target stays on its PILOT_Z_LEASH
+    core.state.z = 0.5
+    for _ in range(500):                                     # the vehicle near the surface: stops there
         core.step(0.02)
     assert g.tz == 0.0
     assert -math.pi <= g.psi_hold <= math.pi                 # wrapped
@@ -286,3 +290,126 @@ def test_stabilize_and_alt_hold_sticks_move_the_references():
     _sticks(core, surge=1.0, yaw=1.0)
     core.step(0.02)
     assert core.setpoint.u_d == 0.0                          # the other modes ignore the sticks
+
+
+def test_pid_bumpless_from_the_lqr_with_the_speed_loop_off_leaves_the_brake_intact():
+    # POSHOLD inside the neighbourhood with SK_BRAKE = 0: the speed loop is off. Switching LQR -> PID there used
+    # to preset the speed integrator to kp u (67 N at 0.5 m/s), which cancelled the brake when it came on
+    core = make_core(SK_BRAKE=0, CTL_TYPE=1)
+    core.arm(True)
+    assert core.set_mode(Mode.POSHOLD)
+    core.state.u = 0.5
+    core.step(0.02)
+    assert not core.setpoint.speed_active and core.wrench.tau1 == 0.0
+    core.set_controller("pid")
+    assert core.pid.speed.i == 0.0
+    core.params.set("SK_BRAKE", 1)                           # the brake: u_d = 0 with the speed loop on
+    core.step(0.02)
+    assert core.setpoint.speed_active
+    assert core.wrench.tau1 == pytest.approx(core.pid.speed.kp * (0.0 - 0.5))
+
+
+def test_heading_and_depth_integral_gains_are_parameters():
+    core = make_core(PID_HDG_KI=2.0, PID_HDG_KB=0.5, PID_DEP_KI=3.0, PID_DEP_KB=0.25)
+    c = core.pid
+    assert (c.heading.ki, c.heading.kb, c.depth.ki, c.depth.kb) == (2.0, 0.5, 3.0, 0.25)
+    g = load_gains()
+    g.pid["heading"].ki, g.pid["depth"].kb = 1.5, 0.7
+    core.set_gains(g)                                        # the gains file sets them too (PID_PARAM_MAP)
+    assert core.params.get("PID_HDG_KI") == 1.5 and core.params.get("PID_DEP_KB") == 0.7
+    assert c.heading.ki == 1.5 and c.depth.kb == 0.7
+    assert build_default_table(g).get("PID_HDG_KI") == 1.5
+    core.params.set("PID_DEP_KI", 0.0)
+    assert c.depth.ki == 0.0
+
+
+def test_heading_and_depth_integrators_run_in_the_core_with_ki_set():
+    core = make_core(PID_HDG_KI=2.0, PID_DEP_KI=4.0)
+    core.state.z, core.state.psi = 3.0, 0.0
+    core.arm(True)
+    assert core.set_mode(Mode.ALT_HOLD)
+    core.guidance.tz, core.guidance.psi_hold = 3.5, 0.1       # held 0.5 m deeper, 0.1 rad to starboard
+    for _ in range(50):
+        core.step(0.02)
+    assert core.pid.heading.i == pytest.approx(2.0 * 0.1 * 1.0)
+    assert core.pid.depth.i == pytest.approx(4.0 * 0.5 * 1.0)
+
+
+def test_ctl_dt_max_clamps_a_long_step_in_the_core():
+    core = make_core(CTL_DT_MAX=0.05)
+    assert core.pid.dt_max == 0.05 and core.lqr.dt_max == 0.05
+    core.set_mission([Waypoint(30, 0, 0)])                  # straight ahead, at depth: only the speed loop works
+    core.arm(True)
+    assert core.set_mode(Mode.AUTO)
+    core.step(2.0)                                           # a 2 s gap: the integrators take 0.05 s of it
+    sp = core.setpoint
+    assert core.pid.speed.i == pytest.approx(core.pid.speed.ki * sp.u_d * 0.05)
+    core.set_controller("lqr")
+    core.reset()
+    core.state.u = sp.u_d - 0.1                              # 0.1 m/s slow: the LQR's tau1 unsaturated
+    core.step(2.0)
+    assert not core.status.sat_pos_1
+    assert core.lqr.iu == pytest.approx(-0.1 * 0.05)
+
+
+def test_sk_radius_sets_the_station_keeping_neighbourhood():
+    core = make_core(SK_RADIUS=2.0, SK_HYST=1.0)
+    assert core.guidance.sk_radius == 2.0
+    core.set_mission([Waypoint(10, 0, 0)])
+    core.arm(True)
+    assert core.set_mode(Mode.AUTO)
+    st = core.state
+    st.x = 6.0                                               # 4 m away: accepted (circle 4.8 m) ...
+    core.step(0.02)
+    sp = core.setpoint
+    assert core.mission_complete and sp.station_keeping
+    assert sp.u_d > 0.0 and sp.psi_r == pytest.approx(0.0)  # ... but outside the 2 m neighbourhood: go on in
+    st.x = 8.5                                               # 1.5 m: inside, heading held, no speed
+    st.psi = 0.3
+    core.step(0.02)
+    assert sp.u_d == 0.0 and sp.psi_r == 0.3
+    st.x = 7.2                                               # 2.8 m: within the 1 m hysteresis, still inside
+    core.step(0.02)
+    assert sp.u_d == 0.0
+    st.x = 6.9                                               # 3.1 m: beyond 2 + 1 m, out again
+    core.step(0.02)
+    assert sp.u_d > 0.0
+
+
+def _called(core, steps):
+    """The code objects of every Python function called while ``core.step`` runs ``steps`` times."""
+    import sys
+    seen = set()
+
+    def prof(frame, event, arg):
+        if event == "call":
+            seen.add(frame.f_code)
+
+    sys.setprofile(prof)
+    try:
+        for _ in range(steps):
+            core.step(0.02)
+    finally:
+        sys.setprofile(None)
+    return seen
+
+
+def test_the_step_flies_the_tested_guidance_and_allocation_functions():
+    from firmware_py.allocation import allocator
+    from firmware_py.guidance import los
+    core = make_core()
+    core.set_mission(TABLE1)
+    core.arm(True)
+    assert core.set_mode(Mode.AUTO)
+    seen = _called(core, 5)                                  # on a leg
+    for fn in (los.los_heading, los.speed_law, los.accepted, los.diving_los, allocator.exp_law,
+               allocator.mix_diff, allocator.mix_common):
+        assert fn.__code__ in seen, fn.__name__
+    core.state.x, core.state.y, core.state.z = 79.0, 59.0, 0.2
+    core.set_current(3)
+    seen = _called(core, 1)                                  # the last waypoint accepted: station keeping
+    core.state.x = 70.0                                      # pushed out of the neighbourhood: back in
+    seen |= _called(core, 1)
+    assert core.setpoint.station_keeping and core.setpoint.u_d > 0.0
+    for fn in (los.los_heading, los.speed_law, los.diving_los):
+        assert fn.__code__ in seen, fn.__name__

@@ -48,3 +48,37 @@ def test_exponential_allocation_reduces_the_turn_overshoot(controller):
     without = fly_table1(controller, "paper", ALLOC_BETA=0.0)
     _check_mission(without)
     assert with_law.params == {} and with_law.overshoot_m() < without.overshoot_m()
+
+
+def test_lqr_surge_trim_is_what_the_nonlinear_plant_needs_at_the_operating_point():
+    # full surge stick in ALT_HOLD at 5 m: u_d = WP_KU = 0.8 m/s, the operating point of eq. (9). The trim
+    # CTL_U_FF u + CTL_U_FF_QUAD |u| u is the plant's steady drag, so at steady speed the integrator of
+    # (u - u_d) holds (almost) nothing; the slope of eq. (9) times u_d (24.7 x 0.8 = 19.8 N for a drag of
+    # 11.9 N) left it holding -7.9 N
+    from firmware_py.core import AutopilotCore, Mode
+    from firmware_py.gains import load_gains
+    from firmware_py.params import build_default_table
+    from sitl.vehicle import load_vehicle
+    from tests.unit.paper_plant import DT, SitlPlant
+
+    veh = load_vehicle().params
+    g = load_gains()
+    table = build_default_table(g)
+    assert table.get("CTL_U_FF") == -veh["X_u"] and table.get("CTL_U_FF_QUAD") == -veh["X_uu"]
+    core = AutopilotCore(table, g)
+    core.set_controller("lqr")
+    plant = SitlPlant()
+    plant.sim.x[8] = 5.0
+    st = core.state
+    plant.write(st)
+    core.arm(True)
+    assert core.set_mode(Mode.ALT_HOLD)
+    core.pilot.surge = 1.0
+    for _ in range(int(100.0 / DT)):
+        plant.write(st)
+        core.step(DT)
+        plant.step(core.out.thrust_n, DT)
+    assert st.u == pytest.approx(0.8, abs=0.005)
+    integral_n = -core.lqr.k_lon[0, 5] * core.lqr.iu
+    assert abs(integral_n) < 0.5, integral_n
+    assert core.wrench.tau1 == pytest.approx(-(veh["X_u"] + veh["X_uu"] * 0.8) * 0.8, abs=0.5)

@@ -179,3 +179,46 @@ def test_set_mission_refuses_bad_items_and_too_many():
         g.set_mission([(0, 0, 0, 0, 0)] * 257)
     g.set_mission([(float(i), 0, 0, 0, 0) for i in range(256)])
     assert g.n == 256 and g.item(255)[0] == 255.0
+
+
+# ----- boundary cases, on the functions the step calls (tests/unit/test_core.py checks that it calls them) -----
+
+def test_boundaries_exactly_at_the_radius_and_the_depth_tolerance():
+    r, tol = 4.8, 1.0
+    assert accepted(r, 0.0, r, tol) and not accepted(math.nextafter(r, math.inf), 0.0, r, tol)
+    assert accepted(r, math.nextafter(tol, 0.0), r, tol) and not accepted(r, tol, r, tol)
+    assert not accepted(r, -tol, r, tol) and accepted(0.0, 0.0, r, tol)
+    # in the mission: a 5 m circle (exact in binary) and the 1 m tolerance, from the origin
+    g = _guidance([(5.0, 0.0, 1.0), (20.0, 0.0, 1.0)], radius_default=5.0)
+    _update(g, x=0.0, z=2.0 ** -52)                              # d = 5 exactly, |dz| = 1 - 2^-52
+    assert g.reached_count == 1
+    g = _guidance([(5.0, 0.0, 1.0), (20.0, 0.0, 1.0)], radius_default=5.0)
+    _update(g, x=0.0, z=0.0)                                     # d = 5, |dz| = 1 exactly: eq. (6) is strict
+    assert g.reached_count == 0
+    _update(g, x=-1e-9, z=0.5)                                   # just outside the circle, at depth
+    assert g.reached_count == 0
+
+
+def test_zero_distance_gives_finite_references():
+    assert los_heading(3.0, 4.0, 3.0, 4.0) == 0.0                # atan2(0, 0): defined, north
+    assert speed_law(0.0, 0.8, 1.0) == 0.0
+    g = _guidance([(5.0, 5.0, 8.0)])
+    sp = _update(g, x=5.0, y=5.0, z=2.0)                         # right over the waypoint, 6 m too shallow
+    assert g.reached_count == 0
+    assert (sp.dist_m, sp.u_d, sp.psi_r) == (0.0, 0.0, 0.0) and sp.theta_r == pytest.approx(-g.theta_max)
+
+
+def test_speed_law_at_and_inside_the_radius():
+    k_u, k_s, r = 0.8, 1.0, 4.8
+    assert speed_law(r, k_u, k_s) == pytest.approx(k_u * math.asin(r / (r + k_s)) * 2 / math.pi)
+    assert speed_law(r, k_u, k_s) == pytest.approx(0.62 * k_u, abs=0.005)     # docs/guidance.md
+    assert speed_law(-r, k_u, k_s) == -speed_law(r, k_u, k_s)   # odd: eq. (7)'s d - R inside would reverse
+    # station keeping feeds max(d - R + SK_HYST, 0) to eq. (4): positive outside, never reverse
+    g = _guidance([(10.0, 0.0, 0.0)], k_u=k_u, k_s=k_s, sk_hyst=1.0)
+    _update(g, x=10.0 - 4.0)                                     # accepted inside the circle: inside
+    sp = _update(g, x=10.0 - (r + 1.0))                          # on the outer edge: still inside
+    assert sp.u_d == 0.0
+    sp = _update(g, x=10.0 - (r + 1.0) - 1e-9)                   # just beyond: out, eq. (4) of 2 x SK_HYST
+    assert sp.u_d == pytest.approx(speed_law(2.0, k_u, k_s))
+    sp = _update(g, x=10.0 - r)                                  # back at the circle: inside again
+    assert sp.u_d == 0.0
