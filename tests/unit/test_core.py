@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.core import AutopilotCore, Mode, Waypoint
-from firmware_py.gains import load_gains
-from firmware_py.params import ParamError, build_default_table
+from firmware_py.flight.core import AutopilotCore, Mode, Waypoint
+from firmware_py.config.gains import load_gains
+from firmware_py.config.params import ParamError, build_default_table
 
 TABLE1 = [Waypoint(10, 20, 10), Waypoint(40, 20, 20), Waypoint(50, 50, 10), Waypoint(80, 60, 0)]
 
@@ -395,8 +395,8 @@ def _called(core, steps):
 
 
 def test_the_step_flies_the_tested_guidance_and_allocation_functions():
-    from firmware_py.allocation import allocator
-    from firmware_py.guidance import los
+    from firmware_py.flight.allocation import allocator
+    from firmware_py.flight.guidance import los
     core = make_core()
     core.set_mission(TABLE1)
     core.arm(True)

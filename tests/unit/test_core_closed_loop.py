@@ -55,9 +55,9 @@ def test_lqr_surge_trim_is_what_the_nonlinear_plant_needs_at_the_operating_point
     # CTL_U_FF u + CTL_U_FF_QUAD |u| u is the plant's steady drag, so at steady speed the integrator of
     # (u - u_d) holds (almost) nothing; the slope of eq. (9) times u_d (24.7 x 0.8 = 19.8 N for a drag of
     # 11.9 N) left it holding -7.9 N
-    from firmware_py.core import AutopilotCore, Mode
-    from firmware_py.gains import load_gains
-    from firmware_py.params import build_default_table
+    from firmware_py.flight.core import AutopilotCore, Mode
+    from firmware_py.config.gains import load_gains
+    from firmware_py.config.params import build_default_table
     from sitl.vehicle import load_vehicle
     from tests.unit.paper_plant import DT, SitlPlant
 

@@ -11,11 +11,11 @@ import math
 
 import pytest
 
-from firmware_py.core import AutopilotCore, Mode
-from firmware_py.gains import load_gains
-from firmware_py.guidance.los import Guidance, wrap_pi
-from firmware_py.params import build_default_table
-from firmware_py.topics import GuidanceSetpoint, PilotInput, VehicleState
+from firmware_py.flight.core import AutopilotCore, Mode
+from firmware_py.config.gains import load_gains
+from firmware_py.flight.guidance.los import Guidance, wrap_pi
+from firmware_py.config.params import build_default_table
+from firmware_py.flight.topics import GuidanceSetpoint, PilotInput, VehicleState
 from tests.unit.paper_plant import DT, SitlPlant
 
 YAW_RATE = math.radians(30.0)      # the link's PILOT_YAW_RATE and PILOT_CLIMB defaults

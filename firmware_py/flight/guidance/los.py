@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from firmware_py.topics import GuidanceSetpoint, PilotInput, VehicleState
+from firmware_py.flight.topics import GuidanceSetpoint, PilotInput, VehicleState
 
 __all__ = ["los_heading", "speed_law", "diving_los", "accepted", "wrap_pi", "Guidance", "MAX_WAYPOINTS"]
 
