@@ -29,8 +29,7 @@ class LqrController:
     """Longitudinal 3 x 7 and lateral 1 x 3 state feedback with protected integrators.
 
     Attributes written by the core from parameters: ``u_ff`` (N s/m), ``u_ff2`` (kg/m), ``z_trim`` (N),
-    ``z_err_max`` (m),
-    ``iu_max`` (m), ``ith_max`` (rad s), ``dt_max`` (s).
+    ``z_err_max`` (m), ``iu_max`` (m), ``ith_max`` (rad s), ``dt_max`` (s).
     """
 
     def __init__(self, k_lon=None, k_lat=None) -> None:

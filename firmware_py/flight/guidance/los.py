@@ -126,7 +126,7 @@ class Guidance:
         self.sk_brake = True
         self.z_leash = 1.0           # piloted depth target: at most this far beyond the vehicle, m
         self.psi_leash = math.radians(30.0)   # piloted heading target: at most this far ahead, rad
-        self.stop_s = 1.0            # stick released: target = vehicle + rate x stop_s (its stopping point), s
+        self.stop_s = 0.25           # stick released: target = vehicle + rate x stop_s (its stopping point), s
         # state
         self.mode = G_IDLE
         self.seq = 0
