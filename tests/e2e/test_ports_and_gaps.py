@@ -124,3 +124,21 @@ def test_plot_draws_a_gap_as_a_gap(tmp_path):
     assert f"{tlog}: no samples for 30.0 s (vehicle time 20.0 to 50.0 s; a gap is over 1.0 s): drawn as a gap" \
         in r.stdout.splitlines(), r.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_tcp_port_already_listened_on_is_a_one_line_error():
+    other = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    other.bind(("127.0.0.1", 0))
+    other.listen()
+    port = other.getsockname()[1]
+    try:
+        r = subprocess.run([PYTHON, "-m", "gcs", "--connect", f"tcpin:127.0.0.1:{port}", "arm"],
+                           capture_output=True, text=True, timeout=60)
+        assert _one_line(r) == f"auv-gcs: error: cannot open tcpin:127.0.0.1:{port}: Address already in use"
+        r = subprocess.run([PYTHON, "-m", "firmware_py", "--gcs", f"tcpin:127.0.0.1:{port}", "--sim",
+                            f"udpout:127.0.0.1:{free_udp_port()}"], capture_output=True, text=True, timeout=60)
+        assert _one_line(r).startswith(f"auv-firmware: error: --gcs tcpin:127.0.0.1:{port}: cannot open: ")
+        assert "Address already in use" in r.stderr
+    finally:
+        other.close()
