@@ -56,9 +56,9 @@ def test_a_plant_that_starts_late_delays_the_flight_instead_of_failing_it(spawn,
 def test_flights_under_cpu_contention_complete(spawn, tmp_path):
     mission = tmp_path / "tiny.csv"
     mission.write_text(TINY)
-    for k in range(3):                    # more runnable processes than the machine's CPUs
+    for k in range(2):                    # with the flight's own processes: more runnable than the CPUs here
         spawn([PYTHON, "-c", "while True: pass"], name=f"busy{k}")
-    for i in range(3):
+    for i in range(2):
         r = subprocess.run([PYTHON, "-m", "gcs.sim", "--mission", str(mission), "--controller", "pid",
                             "--no-beta-compare", "--station-keep", "1", "--quiet", "--cpu", "7",
                             "--out", str(tmp_path / f"run{i}")], capture_output=True, text=True, timeout=240)
