@@ -275,6 +275,17 @@ class ErrorStateEkf:
         P[:, 0:2] = 0.0
         P[0, 0] = P[1, 1] = var
 
+    def reset_velocity_body(self, u: float, v: float, w: float, var: float) -> None:
+        """Put the velocity at a body-frame measurement (the DVL refused too long): v = R (u, v, w), its rows and
+        columns of P cleared, its variances ``var`` (slow path)."""
+        self.vx = self.r00 * u + self.r01 * v + self.r02 * w
+        self.vy = self.r10 * u + self.r11 * v + self.r12 * w
+        self.vz = self.r20 * u + self.r21 * v + self.r22 * w
+        P = self.P
+        P[3:6, :] = 0.0
+        P[:, 3:6] = 0.0
+        P[3, 3] = P[4, 4] = P[5, 5] = var
+
     def update_velocity_body(self, u: float, v: float, w: float, var: float, gate: float) -> float:
         """Velocity over ground in body axes (DVL): h = R^T v, H_v = R^T, H_theta = [R^T v]x."""
         wk = self._w[3]

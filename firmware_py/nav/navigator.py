@@ -48,6 +48,8 @@ NAV_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("NAV_GPS_GATE", 10.0, "sigma", 1.0, 1000.0, "Innovation gate of the GPS (a wider one: drift after a dive)"),
     ParamDef("NAV_GPS_RESET", 5.0, "s", 0.5, 600.0,
              "GPS fixes refused by the gate for this long: the horizontal position is reset to the fix"),
+    ParamDef("NAV_DVL_RESET", 2.0, "s", 0.2, 600.0,
+             "DVL velocities refused by the gate for this long: the velocity is reset to the DVL's"),
     ParamDef("NAV_ALIGN_TIME", 1.0, "s", 0.05, 60.0, "Alignment: IMU averaging time at rest"),
     ParamDef("NAV_POS_INIT", 2.0, "m", 0.01, 1000.0, "Alignment without a GPS fix: home, with this uncertainty"),
     ParamDef("NAV_RHO", 1025.0, "kg/m^3", 900.0, 1100.0, "Water density for depth from pressure"),
@@ -111,6 +113,8 @@ class Navigator:
         self.imu_count = 0
         self.gps_resets = 0
         self._gps_refused_since = -1
+        self.dvl_resets = 0
+        self._dvl_refused_since = -1
         # alignment accumulators
         self._sax = self._say = self._saz = 0.0
         self._n_align = 0
@@ -147,6 +151,7 @@ class Navigator:
         self.fs_pos = p("NAV_FS_POS")
         self.fs_dvl_us = round(p("NAV_FS_DVL") * 1e6)
         self.gps_reset_us = round(p("NAV_GPS_RESET") * 1e6)
+        self.dvl_reset_us = round(p("NAV_DVL_RESET") * 1e6)
 
     def reset(self) -> None:
         """Start the alignment again (the plant restarted)."""
@@ -159,6 +164,7 @@ class Navigator:
         self.last_dvl_ok_us = self.last_gps_ok_us = -1
         self.nav_lost = False
         self._gps_refused_since = -1
+        self._dvl_refused_since = -1
 
     # ------------------------------------------------------------------ sensor entry points
     def on_imu(self, t_us: int, ax: float, ay: float, az: float, gx: float, gy: float, gz: float) -> bool:
@@ -218,6 +224,14 @@ class Navigator:
         r = self.ekf.update_velocity_body(u, v, w, var, self.gate3)
         self.ratio_vel = r
         if self._count("dvl", r):
+            self.last_dvl_ok_us = t_us
+            self._dvl_refused_since = -1
+        elif self._dvl_refused_since < 0:
+            self._dvl_refused_since = t_us
+        elif t_us - self._dvl_refused_since > self.dvl_reset_us:
+            self.ekf.reset_velocity_body(u, v, w, var)    # bottom lock back after a drift: take its velocity
+            self.dvl_resets += 1
+            self._dvl_refused_since = -1
             self.last_dvl_ok_us = t_us
 
     def on_gps(self, t_us: int, fix_type: int, lat_e7: int, lon_e7: int, alt_mm: int, eph: int, vel_cm: int,

@@ -140,3 +140,16 @@ def test_gps_refused_too_long_resets_the_position_to_the_fix():
     assert f.nav.rejected["gps"] >= 3 and f.nav.gps_resets == 0
     f.run(2.5)
     assert f.nav.gps_resets == 1 and abs(f.error()[0][0]) < 2.0
+
+
+def test_dvl_refused_too_long_resets_the_velocity_to_the_dvl():
+    spec = consistent_spec()
+    f = Flight(spec, seed=2, x0=_submerged(), params=consistent_params(spec, NAV_DVL_RESET=1.0))
+    f.run(3.0, _cruise)
+    e = f.nav.ekf
+    e.vx += 1.0                                                  # a velocity error the filter is sure of
+    e.P[3, 3] = e.P[4, 4] = e.P[5, 5] = 1e-6
+    f.run(0.5, _cruise)
+    assert f.nav.rejected["dvl"] >= 3 and f.nav.dvl_resets == 0
+    f.run(1.5, _cruise)
+    assert f.nav.dvl_resets == 1 and np.linalg.norm(f.error()[0][3:6]) < 0.1
