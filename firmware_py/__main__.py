@@ -52,9 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
                 "allocation) in a fixed-rate loop, flying a HIL plant over MAVLink and serving a ground station.")
     p.add_argument("--sim", default=None, metavar="URL",
                    help="plant link, a pymavlink connection string (default udpout:127.0.0.1:4560)")
-    p.add_argument("--gcs", default=DEFAULT_GCS_URL, metavar="URL",
-                   help=f"ground-station link: udpout:/udpin:/tcp:HOST:PORT or a serial device /dev/ttyX[,BAUD] "
-                        f"(default {DEFAULT_GCS_URL})")
+    p.add_argument("--gcs", action="append", default=None, metavar="URL",
+                   help=f"ground-station link, repeatable (each a MAVLink channel of its own, routed to the others): "
+                        f"udpout:/udpin:HOST:PORT, tcpin:HOST:PORT (TCP server), tcp:HOST:PORT (TCP client) or a "
+                        f"serial device /dev/ttyX[,BAUD] (default {DEFAULT_GCS_URL})")
     p.add_argument("--params", metavar="FILE", help="parameter file (TOML: [GROUP] KEY = value)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set one parameter (repeatable; applied after --params)")
@@ -149,11 +150,16 @@ class Firmware:
         mode = None if args.mode is None else _parse_mode(args.mode)
         assignments = _param_assignments(args.param)
         sim_url = DEFAULT_SIM_URL if args.sim is None else args.sim
+        gcs_urls = args.gcs or [DEFAULT_GCS_URL]
         try:
             check_url(sim_url, "--sim")
-            check_url(args.gcs, "--gcs")
+            for url in gcs_urls:
+                check_url(url, "--gcs")
         except LinkOpenError as e:
             raise UsageError(str(e)) from None
+        if len(set(gcs_urls)) != len(gcs_urls):
+            dup = next(u for u in gcs_urls if gcs_urls.count(u) > 1)
+            raise UsageError(f"--gcs {dup}: given twice")
 
         from .core import AutopilotCore
         from .gains import GainsError, load_gains
@@ -218,12 +224,12 @@ class Firmware:
         except ValueError as e:        # LinkOpenError: the device or port could not be opened
             raise UsageError(str(e)) from None
         try:
-            self.gcs = GcsLink(args.gcs, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid,
+            self.gcs = GcsLink(gcs_urls, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid,
                                param_store=self.param_store, mission_file=args.mission_store)
         except (OSError, ValueError) as e:     # LinkError names the link already
             self.plant.close()
             text = str(e)
-            raise UsageError(text if text.startswith("--gcs") else f"--gcs {args.gcs}: {text}") from None
+            raise UsageError(text if text.startswith("--gcs") else f"--gcs {' '.join(gcs_urls)}: {text}") from None
         try:
             self.gcs.load_stored_mission()
         except MissionFileError as e:
@@ -423,7 +429,9 @@ class Firmware:
             "spin": self._spin_report(),
             "plant": {"rx": h.plant_rx, "bad": h.plant_bad, "dup": h.plant_dup, "back": h.plant_back,
                       "timeouts": h.plant_timeouts, **self.plant.counters},
-            "gcs": {"tx_msgs": self.gcs.mav.total_packets_sent, **self.gcs.stats.as_dict()},
+            "gcs": {"tx_msgs": self.gcs.tx_msgs(), **self.gcs.stats.as_dict()},
+            "gcs_links": [{"url": ch.url, "tx_msgs": ch.mav.total_packets_sent, "peers": ch.transport.peers(),
+                           **ch.stats.as_dict()} for ch in self.gcs.channels],
             "stop_reason": self.stop_reason,
         })
         return d

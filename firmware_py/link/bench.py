@@ -62,7 +62,7 @@ def run(n_idle: int = 20000, seconds: int = 60) -> dict:
                 link.update(t_us, wall)
             batches.append((time.perf_counter() - t0) / (n_idle // 9) * 1e6)
         idle, idle_min = statistics.median(batches), min(batches)
-        mav = link.mav
+        mav = link.channels[0].mav
         sent0 = mav.total_packets_sent
         steps = seconds * 50
         t0 = time.perf_counter()

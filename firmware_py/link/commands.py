@@ -22,7 +22,7 @@ autopilot the HEARTBEAT announces (GCS_ARDUPILOT = 1: ArduSub AUTO; 0, a generic
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -30,7 +30,7 @@ from firmware_py.modes import Mode
 from firmware_py.params import ParamError
 
 if TYPE_CHECKING:   # pragma: no cover
-    from firmware_py.link.gcs import GcsLink
+    from firmware_py.link.context import LinkContext
 
 __all__ = ["CommandHandler", "decode_mode", "MODE_NAMES", "MODE_STABILIZE", "MODE_ALT_HOLD", "MODE_AUTO",
            "MODE_GUIDED", "MODE_SURFACE", "MODE_POSHOLD", "MODE_MANUAL"]
@@ -88,16 +88,38 @@ def decode_mode(custom_mode: float, sub_mode: float, ardupilot: bool) -> int | N
 
 
 class CommandHandler:
-    """COMMAND_LONG / COMMAND_INT dispatch and SET_MODE for one link.
+    """COMMAND_LONG / COMMAND_INT dispatch and SET_MODE, for every link (the ACK goes back on the link that asked).
+
+    What it acts on is given once: the core, the health record and the parameter store; what it asks of the
+    mission protocol, the guided handler and the parameter protocol are callables. Per message it gets the
+    context of the link the message came in on (``context.py``).
 
     Usage::
 
-        cmds = CommandHandler(link)
-        cmds.handle(msg, wall_s)          # COMMAND_LONG, COMMAND_INT or SET_MODE
+        cmds = CommandHandler(core, health, param_store, statustext=..., ardupilot=..., ...)
+        cmds.handle_command(ctx, msg, wall_s)     # COMMAND_LONG or COMMAND_INT
+        cmds.handle_set_mode(ctx, msg, wall_s)    # SET_MODE
     """
 
-    def __init__(self, link: "GcsLink"):
-        self.link = link
+    def __init__(self, core, health, param_store, *, statustext: Callable[[int, str], None],
+                 ardupilot: Callable[[], bool], waypoint_count: Callable[[], int], wire_count: Callable[[], int],
+                 set_current: Callable[[int], bool], poll_events: Callable[[], None],
+                 send_current: Callable[["LinkContext", int], None],
+                 reposition: Callable[["LinkContext", tuple, object], tuple],
+                 announce_params: Callable[[], None]):
+        self.core = core
+        self.health = health
+        self.param_store = param_store
+        self._say = statustext
+        self._ardupilot = ardupilot
+        self._waypoint_count = waypoint_count
+        self._wire_count = wire_count
+        self._set_current = set_current
+        self._poll_events = poll_events
+        self._send_current = send_current
+        self._reposition = reposition
+        self._announce_params = announce_params
+        self.on_reboot = None          # callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)
         self.handlers = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_DO_SET_MODE: self._do_set_mode,
@@ -110,17 +132,13 @@ class CommandHandler:
             mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
             mavlink.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot_shutdown,
-            mavlink.MAV_CMD_DO_REPOSITION: lambda p, m: self.link.guided.reposition(p, m),
+            mavlink.MAV_CMD_DO_REPOSITION: reposition,
         }
         self.acks = 0
 
-    def for_us(self, target_system: int, target_component: int) -> bool:
-        link = self.link
-        return target_system in (0, link.sysid) and target_component in (0, link.compid)
-
-    def handle_command(self, m, wall_s: float) -> None:
-        """COMMAND_LONG or COMMAND_INT: run the handler, answer with COMMAND_ACK."""
-        if not self.for_us(m.target_system, m.target_component):
+    def handle_command(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        """COMMAND_LONG or COMMAND_INT: run the handler, answer with COMMAND_ACK on the link that asked."""
+        if not ctx.for_us(m.target_system, m.target_component):
             return
         if m.get_type() == "COMMAND_INT":
             p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
@@ -130,57 +148,58 @@ class CommandHandler:
         if fn is None:
             result, after = mavlink.MAV_RESULT_UNSUPPORTED, None
         else:
-            result, after = fn(p, m)
+            result, after = fn(ctx, p, m)
         self.acks += 1
-        self.link.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        ctx.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
         if after is not None:                 # the requested message follows its ACK
             after()
 
     # --- commands: each returns (MAV_RESULT, an action to run after the ACK or None) -----------------------
-    def _arm_disarm(self, p, m):
-        link = self.link
+    def _arm_disarm(self, ctx, p, m):
+        core = self.core
         if not _set(p[0]) or p[0] not in (0.0, 1.0):
             return mavlink.MAV_RESULT_DENIED, None
         arm = p[0] == 1.0
         force = _set(p[1]) and p[1] == ARM_FORCE_MAGIC
-        if arm and not force and not (link.health.plant_ok and not link.core.fault):
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Arming refused: no vehicle state (plant silent)")
+        if arm and not force and not (self.health.plant_ok and not core.fault):
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, "Arming refused: no vehicle state (plant silent)")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
-        was = link.core.armed
-        link.core.arm(arm)
-        if link.core.armed != arm:
+        was = core.armed
+        core.arm(arm)
+        if core.armed != arm:
             return mavlink.MAV_RESULT_FAILED, None
         if was != arm:
-            link.statustext(mavlink.MAV_SEVERITY_INFO, "Armed" if arm else "Disarmed")
+            ctx.statustext(mavlink.MAV_SEVERITY_INFO, "Armed" if arm else "Disarmed")
         return mavlink.MAV_RESULT_ACCEPTED, None
 
     def set_mode(self, mode: int | None, what: str) -> int:
-        link = self.link
+        """Enter ``mode`` (an ArduSub number, None: not decodable); the MAV_RESULT, said in a STATUSTEXT."""
+        core, say = self.core, self._say
         if mode is None:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {what} not supported")
+            say(mavlink.MAV_SEVERITY_WARNING, f"Mode {what} not supported")
             return mavlink.MAV_RESULT_DENIED
-        was = link.core.mode
+        was = core.mode
         if mode == MODE_GUIDED and was != MODE_GUIDED:
-            link.core.clear_guided_target()      # as ArduSub: GUIDED starts by holding where it is entered
-        if not link.core.set_mode(mode):
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode {MODE_NAMES.get(mode, mode)} refused")
+            core.clear_guided_target()      # as ArduSub: GUIDED starts by holding where it is entered
+        if not core.set_mode(mode):
+            say(mavlink.MAV_SEVERITY_WARNING, f"Mode {MODE_NAMES.get(mode, mode)} refused")
             return mavlink.MAV_RESULT_DENIED
         if was != mode:
-            link.statustext(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES.get(mode, mode)}")
-        link.missions.poll_events()
+            say(mavlink.MAV_SEVERITY_INFO, f"Mode {MODE_NAMES.get(mode, mode)}")
+        self._poll_events()
         return mavlink.MAV_RESULT_ACCEPTED
 
-    def _do_set_mode(self, p, m):
+    def _do_set_mode(self, ctx, p, m):
         base = p[0]
         base = _int(base, 0, 255)
         if base is None or not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_DENIED, None    # only custom modes (ArduSub numbers or PX4 main/sub)
-        mode = decode_mode(p[1], p[2], self.link.ardupilot)
+        mode = decode_mode(p[1], p[2], self._ardupilot())
         return self.set_mode(mode, f"{p[1]:g}/{p[2]:g}"), None
 
-    def handle_set_mode(self, m, wall_s: float) -> None:
+    def handle_set_mode(self, ctx: "LinkContext", m, wall_s: float) -> None:
         """Legacy SET_MODE message; answered like ArduPilot does, with a COMMAND_ACK for command id 11."""
-        if m.target_system not in (0, self.link.sysid):
+        if m.target_system not in (0, ctx.sysid):
             return
         cm = m.custom_mode
         if cm > 0xFFFF:                          # PX4 packs main mode in bits 16-23 and sub-mode in 24-31
@@ -190,100 +209,95 @@ class CommandHandler:
         if not m.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             result = mavlink.MAV_RESULT_DENIED
         else:
-            result = self.set_mode(decode_mode(float(main), float(sub), self.link.ardupilot), f"{main}/{sub}")
-        self.link.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
-                                       m.get_srcSystem(), m.get_srcComponent())
+            result = self.set_mode(decode_mode(float(main), float(sub), self._ardupilot()), f"{main}/{sub}")
+        ctx.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
 
-    def _mission_start(self, p, m):
-        link = self.link
-        if link.missions.store.count == 1:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Mission start refused: no mission")
+    def _mission_start(self, ctx, p, m):
+        if self._waypoint_count() == 0:
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, "Mission start refused: no mission")
             return mavlink.MAV_RESULT_DENIED, None
         # param1: the first item on the wire's numbering (ArduPilot: 1..N, 0 meaning 1; generic: 0..N-1)
-        first = _int(p[0], 0, link.missions.wire_count() - 1) if _set(p[0]) else 0
+        first = _int(p[0], 0, self._wire_count() - 1) if _set(p[0]) else 0
         if first is None:
             return mavlink.MAV_RESULT_DENIED, None
         result = self.set_mode(MODE_AUTO, "AUTO")
         if result == mavlink.MAV_RESULT_ACCEPTED:
-            link.missions.set_current(first)
-            link.missions.poll_events()
+            self._set_current(first)
+            self._poll_events()
         return result, None
 
-    def _set_mission_current(self, p, m):
+    def _set_mission_current(self, ctx, p, m):
         if not _set(p[0]) or p[0] == -1:
             return mavlink.MAV_RESULT_ACCEPTED, None          # -1 / unset: no change of item
         seq = _int(p[0], 0, 65535)
-        if seq is None or not self.link.missions.set_current(seq):
+        if seq is None or not self._set_current(seq):
             return mavlink.MAV_RESULT_DENIED, None
-        link = self.link
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.missions.send_current, link.vehicle_time_us)
+        send_current = self._send_current
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.guarded_send(send_current, ctx, ctx.now_us)
 
-    def _set_message_interval(self, p, m):
+    def _set_message_interval(self, ctx, p, m):
         msg_id = _int(p[0], 0, 0xFFFFFF)
         if msg_id is None or not _set(p[1]):
             return mavlink.MAV_RESULT_DENIED, None
-        ok = self.link.telemetry.set_interval(msg_id, p[1], self.link.vehicle_time_us)
+        ok = ctx.streams.set_interval(msg_id, p[1], ctx.now_us)       # this link's rate only
         return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED), None
 
-    def _get_message_interval(self, p, m):
+    def _get_message_interval(self, ctx, p, m):
         msg_id = _int(p[0], 0, 0xFFFFFF)
         if msg_id is None:
             return mavlink.MAV_RESULT_DENIED, None
-        link = self.link
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(
-            link.mav.message_interval_send, msg_id, link.telemetry.interval_of(msg_id))
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.guarded_send(
+            ctx.mav.message_interval_send, msg_id, ctx.streams.interval_of(msg_id))
 
-    def _request_message(self, p, m):
+    def _request_message(self, ctx, p, m):
         msg_id = _int(p[0], 0, 0xFFFFFF)
         if msg_id is None:
             return mavlink.MAV_RESULT_DENIED, None
-        link = self.link
+        streams = ctx.streams
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.send_autopilot_version, 0)
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.guarded_send(streams.send_autopilot_version, 0)
         other = _int(p[1], 0, 0xFFFFFF)
         if msg_id == mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL and other is not None:
-            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(
-                link.mav.message_interval_send, other, link.telemetry.interval_of(other))
-        if msg_id in link.telemetry.streams:
-            return mavlink.MAV_RESULT_ACCEPTED, lambda: link.telemetry.send_now(msg_id, link.vehicle_time_us)
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.guarded_send(
+                ctx.mav.message_interval_send, other, streams.interval_of(other))
+        if msg_id in streams.streams:
+            return mavlink.MAV_RESULT_ACCEPTED, lambda: streams.send_now(msg_id, ctx.now_us)
         return mavlink.MAV_RESULT_DENIED, None
 
-    def _get_home_position(self, p, m):
-        link = self.link
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.telemetry.send_now(
-            mavlink.MAVLINK_MSG_ID_HOME_POSITION, link.vehicle_time_us)
+    def _get_home_position(self, ctx, p, m):
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.streams.send_now(
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION, ctx.now_us)
 
-    def _request_capabilities(self, p, m):
+    def _request_capabilities(self, ctx, p, m):
         if _set(p[0]) and p[0] == 0:
             return mavlink.MAV_RESULT_ACCEPTED, None            # param1 0: "do not send"
-        link = self.link
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.guarded_send(link.send_autopilot_version, 0)
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: ctx.guarded_send(ctx.streams.send_autopilot_version, 0)
 
-    def _preflight_storage(self, p, m):
+    def _preflight_storage(self, ctx, p, m):
         """MAV_CMD_PREFLIGHT_STORAGE, param1 (PREFLIGHT_STORAGE_PARAMETER_ACTION): 0 read the store, 1 write it,
         2 and 4 reset every parameter to its start-up value, 3 (sensor calibration) nothing to reset; unset or -1
         no parameter action. param2 (missions) is ignored: ``--mission-store`` writes every accepted mission.
         Pre-flight only, as the command's definition says: refused while armed."""
-        link = self.link
+        say = ctx.statustext
         if not _set(p[0]) or p[0] == -1:
             return mavlink.MAV_RESULT_ACCEPTED, None
         action = _int(p[0], 0, 4)
         if action is None:
             return mavlink.MAV_RESULT_DENIED, None
-        if link.core.armed:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Parameter storage refused: disarm first")
+        if self.core.armed:
+            say(mavlink.MAV_SEVERITY_WARNING, "Parameter storage refused: disarm first")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
-        store = link.param_store
+        store = self.param_store
         if action == PARAM_RESET_SENSOR:
-            link.statustext(mavlink.MAV_SEVERITY_INFO, "No sensor calibration parameters to reset")
+            say(mavlink.MAV_SEVERITY_INFO, "No sensor calibration parameters to reset")
             return mavlink.MAV_RESULT_ACCEPTED, None
         if action in (PARAM_READ_PERSISTENT, PARAM_WRITE_PERSISTENT) and store.path is None:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "No parameter store (start with --param-store FILE)")
+            say(mavlink.MAV_SEVERITY_WARNING, "No parameter store (start with --param-store FILE)")
             return mavlink.MAV_RESULT_DENIED, None
         try:
             if action == PARAM_WRITE_PERSISTENT:
                 store.save()
-                link.statustext(mavlink.MAV_SEVERITY_INFO, f"Parameters stored ({len(store.stored)} changed)")
+                say(mavlink.MAV_SEVERITY_INFO, f"Parameters stored ({len(store.stored)} changed)")
                 return mavlink.MAV_RESULT_ACCEPTED, None
             if action == PARAM_READ_PERSISTENT:
                 changed = store.reload()
@@ -292,32 +306,32 @@ class CommandHandler:
                 changed = store.reset()
                 text = f"Parameters reset to defaults ({len(changed)} changed)"
         except (ParamError, OSError) as e:
-            link.statustext(mavlink.MAV_SEVERITY_ERROR, f"Parameter storage failed: {_reason(e)}")
+            say(mavlink.MAV_SEVERITY_ERROR, f"Parameter storage failed: {_reason(e)}")
             return mavlink.MAV_RESULT_FAILED, None
         if store.last_error:
-            link.statustext(mavlink.MAV_SEVERITY_ERROR, store.last_error)
-        link.statustext(mavlink.MAV_SEVERITY_INFO, text)
-        # values changed on the vehicle's side: announce them all, as a PARAM_REQUEST_LIST would
-        return mavlink.MAV_RESULT_ACCEPTED, (link.param_protocol.send_all if changed else None)
+            say(mavlink.MAV_SEVERITY_ERROR, store.last_error)
+        say(mavlink.MAV_SEVERITY_INFO, text)
+        # values changed on the vehicle's side: announce them all on every link, as a PARAM_REQUEST_LIST would
+        return mavlink.MAV_RESULT_ACCEPTED, (self._announce_params if changed else None)
 
-    def _reboot_shutdown(self, p, m):
+    def _reboot_shutdown(self, ctx, p, m):
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, param1 (the autopilot): 0 nothing, 1 reboot, 2 shut down; 3 (to the
         bootloader) and the other components' params are not ours. Refused while armed. The ACK goes out first;
         the process then stops as on SIGTERM (thrust zero, parameters stored) and, for a reboot, starts again."""
-        link = self.link
         if not _set(p[0]) or p[0] == 0:
             return mavlink.MAV_RESULT_ACCEPTED, None
         action = _int(p[0], 1, 3)
         if action is None:
             return mavlink.MAV_RESULT_DENIED, None
-        if action == 3 or link.on_reboot is None:             # no bootloader; an in-process link cannot restart
+        on_reboot = self.on_reboot
+        if action == 3 or on_reboot is None:             # no bootloader; an in-process link cannot restart
             return mavlink.MAV_RESULT_UNSUPPORTED, None
-        if link.core.armed:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Reboot refused: disarm first")
+        if self.core.armed:
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, "Reboot refused: disarm first")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
         reboot = action == 1
-        link.statustext(mavlink.MAV_SEVERITY_NOTICE, "Rebooting" if reboot else "Shutting down")
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: link.on_reboot(reboot)
+        ctx.statustext(mavlink.MAV_SEVERITY_NOTICE, "Rebooting" if reboot else "Shutting down")
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: on_reboot(reboot)
 
 
 def _reason(e: Exception) -> str:

@@ -1,19 +1,27 @@
-"""The ground-station link: MAVLink 2 to QGroundControl, MAVProxy, MAVSDK or ``auv-gcs``, as a real vehicle does.
+"""The ground-station links: MAVLink 2 to QGroundControl, MAVProxy, MAVSDK or ``auv-gcs``, as a real vehicle does.
 
-- open any pymavlink connection string (``udpout:``, ``udpin:``, ``tcp:``, a serial device ``/dev/ttyX,115200``)
-- a bounded receive per update; every message dispatched to its protocol handler (commands, mission, params,
-  TIMESYNC, the ground station's HEARTBEAT, FTP refused with a NAK: ``ftp.py``); malformed or unexpected packets counted and dropped, and no
-  exception from a handler ever leaves ``update`` (nothing a ground station sends can stop the vehicle)
+- any number of links at once (``--gcs URL`` repeatable): UDP out/in, TCP server and client, serial
+  (``transport.py``); each link is a MAVLink channel of its own (``channel.py``) with its own telemetry rates,
+  as ArduPilot's serial ports are
+- MAVLink routing between the links (``routing.py``): what is addressed to another system, or broadcast, is
+  forwarded to the links where that system was seen (or to all), never back to the link it came on
+- a bounded receive per update and link; every message dispatched to its protocol handler (commands, mission,
+  params, guided, pilot, TIMESYNC, the ground station's HEARTBEAT, FTP refused with a NAK: ``ftp.py``) with the
+  context of the link it came on (``context.py``): the answer goes back there; malformed or unexpected packets
+  counted and dropped, and no exception from a handler ever leaves ``update`` (nothing a ground station sends
+  can stop the vehicle)
 - HEARTBEAT (MAV_TYPE_SUBMARINE, ArduSub-numbered custom modes, armed flag, system_status) and telemetry paced in
-  vehicle time (``telemetry.py``), STATUSTEXT for events (queued, split into chunks above 50 characters)
-- the ground-station-loss failsafe: no GCS HEARTBEAT for FS_GCS_TIMEOUT wall seconds (also in lockstep) while
-  armed -> FS_GCS_ACTION (0 continue, 1 hold = POSHOLD, 2 surface = SURFACE), a STATUSTEXT, Health.gcs_ok and the
-  FAILSAFE_GCS bit; recovery is reported and the mode is left as it is
+  vehicle time (``telemetry.py``), STATUSTEXT for events to every link (queued, split into chunks above 50
+  characters)
+- the ground-station-loss failsafe: no GCS HEARTBEAT on any link for FS_GCS_TIMEOUT wall seconds (also in
+  lockstep) while armed -> FS_GCS_ACTION (0 continue, 1 hold = POSHOLD, 2 surface = SURFACE), a STATUSTEXT,
+  Health.gcs_ok and the FAILSAFE_GCS bit; recovery is reported and the mode is left as it is
 
 Usage::
 
     declare_link_params(params)                 # before loading parameter files: FS_GCS_*, MIS_*, GCS_*
-    link = GcsLink("udpout:127.0.0.1:14550", core, params, health, perf, home_lat_deg=38.40, home_lon_deg=-9.30)
+    link = GcsLink(["udpout:127.0.0.1:14550", "tcpin:0.0.0.0:5760"], core, params, health, perf,
+                   home_lat_deg=38.40, home_lon_deg=-9.30)
     while running:
         link.update(vehicle_time_us, wall_s)    # a scheduler task, >= 50 Hz; cheap when nothing is due
     link.statustext(mavlink.MAV_SEVERITY_INFO, "bye")
@@ -23,24 +31,24 @@ from __future__ import annotations
 
 import collections
 import math
-import os
-import select
-import socket
 import sys
 import time
 from pathlib import Path
+from typing import Sequence
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.link import fastpack as fp
+from firmware_py.link.channel import Channel, TransportError
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
+from firmware_py.link.context import LinkContext, LinkStats, VehicleTime
 from firmware_py.link.ftp import nak_payload
 from firmware_py.link.guided import GuidedHandler
-from firmware_py.link.pilot import PILOT_PARAMS, PilotHandler
 from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
-from firmware_py.link.telemetry import Telemetry
+from firmware_py.link.pilot import PILOT_PARAMS, PilotHandler
+from firmware_py.link.routing import Routes, target_of
+from firmware_py.link.telemetry import CAPABILITIES, Telemetry
+from firmware_py.link.transport import SERIAL_TX_BUFFER  # noqa: F401  (documented here before)
 from firmware_py.mission.mission_file import MissionFileError, load_mission, save_mission
 from firmware_py.mission.store import MissionItemError, MissionStore
 from firmware_py.param_store import ParamStore
@@ -48,7 +56,7 @@ from firmware_py.params import ParamDef, ParamTable
 from firmware_py.topics import FAILSAFE_GCS
 
 __all__ = ["GcsLink", "LinkError", "LinkStats", "LINK_PARAMS", "declare_link_params", "CAPABILITIES",
-           "FS_CONTINUE", "FS_HOLD", "FS_SURFACE"]
+           "FS_CONTINUE", "FS_HOLD", "FS_SURFACE", "MAX_LINKS"]
 
 FS_CONTINUE, FS_HOLD, FS_SURFACE = 0, 1, 2
 _FS_MODE = {FS_HOLD: MODE_POSHOLD, FS_SURFACE: MODE_SURFACE}
@@ -69,19 +77,11 @@ LINK_PARAMS: tuple[ParamDef, ...] = (
              "is mission item 0), 0 MAV_AUTOPILOT_GENERIC (the waypoints are items 0..N-1)", True),
 )
 
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED     # GUIDED targets (link/guided.py)
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
-
-MAX_RX_PER_UPDATE = 64          # messages taken per update; the rest wait in the socket for the next one
+MAX_LINKS = 8                   # --gcs links at once (ArduPilot has 8 MAVLink channels on most boards)
+MAX_RX_PER_UPDATE = 64          # messages taken per update and link; the rest wait for the next one
 RX_BUDGET_S = 0.001             # and at most this long spent on them, so a flood cannot stall the loop
-UDP_RCVBUF = 1 << 20            # bytes asked for the UDP receive buffer (room for a burst of requests)
 MAX_STATUSTEXT_PER_UPDATE = 8
 STATUSTEXT_QUEUE = 64
-SERIAL_TX_BUFFER = 64 * 1024    # bytes held back when a serial device is full (then whole messages are dropped)
-_SWVER = (0 << 24) | (1 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV   # 0.1.0-dev
 
 
 def declare_link_params(params: ParamTable) -> None:
@@ -95,31 +95,15 @@ class LinkError(ValueError):
     """The link cannot be opened; the message is one line naming the connection string."""
 
 
-class LinkStats:
-    """Counters of one link (read by the process for its exit report)."""
-    __slots__ = ("rx_msgs", "rx_bad", "rx_unexpected", "rx_errors", "tx_dropped", "tx_errors", "last_error")
-
-    def __init__(self) -> None:
-        self.rx_msgs = 0          # messages taken
-        self.rx_bad = 0           # malformed frames (bad CRC, truncated, garbage): dropped
-        self.rx_unexpected = 0    # well-formed but unknown, not for us, or out of protocol: dropped
-        self.rx_errors = 0        # a handler raised on a message (counted, the message dropped)
-        self.tx_dropped = 0       # messages not sent: the serial device was full
-        self.tx_errors = 0        # a message could not be built or written
-        self.last_error = ""
-
-    def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__slots__}
-
-
 class GcsLink:
-    """One MAVLink link to ground stations (any number of them share it, as on a real vehicle).
+    """The vehicle's ground-station links (any number of ground stations on each, as on a real vehicle).
 
     Parameters
     ----------
-    url : str
-        A pymavlink connection string: ``udpout:HOST:PORT`` (default of the firmware, the ground station listens),
-        ``udpin:HOST:PORT``, ``tcp:HOST:PORT``, or a serial device ``/dev/ttyUSB0,115200``.
+    url : str or sequence of str
+        One connection string or several (each a link of its own): ``udpout:HOST:PORT`` (default of the
+        firmware, the ground station listens), ``udpin:HOST:PORT``, ``tcpin:HOST:PORT`` (a TCP server),
+        ``tcp:HOST:PORT`` (a TCP client), or a serial device ``/dev/ttyUSB0,115200``.
     core : AutopilotCore
         Read for telemetry; commanded through ``arm``, ``set_mode``, ``set_mission``, ``set_current``.
     params : ParamTable
@@ -139,11 +123,18 @@ class GcsLink:
         Keep the mission in this file across restarts (``load_stored_mission``, ``flush_mission``); None: not kept.
     """
 
-    def __init__(self, url: str, core, params: ParamTable, health, perf, home_lat_deg: float, home_lon_deg: float,
-                 sysid: int = 1, param_store: ParamStore | None = None, mission_file: str | None = None):
+    def __init__(self, url: str | Sequence[str], core, params: ParamTable, health, perf, home_lat_deg: float,
+                 home_lon_deg: float, sysid: int = 1, param_store: ParamStore | None = None,
+                 mission_file: str | None = None):
         if not 1 <= int(sysid) <= 255:
             raise LinkError(f"--gcs: system id {sysid} outside 1..255")
-        self.url = url
+        urls = [url] if isinstance(url, str) else list(url)
+        if not urls:
+            raise LinkError("--gcs: no link")
+        if len(urls) > MAX_LINKS:
+            raise LinkError(f"--gcs: {len(urls)} links, at most {MAX_LINKS}")
+        self.urls = urls
+        self.url = urls[0]
         self.core = core
         self.params = params
         self.health = health
@@ -155,44 +146,44 @@ class GcsLink:
         declare_link_params(params)
         # MAV_CMD_PREFLIGHT_STORAGE works on this; without a file a reset still restores the start-up values
         self.param_store = param_store if param_store is not None else ParamStore(params)
-        self.on_reboot = None          # callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)
         self.mission_file = None if mission_file is None else Path(mission_file)
         self.mission_dirty = False     # the mission changed since it was last written to mission_file
         self.mission_error = ""        # the last error writing it
-        self.stats = LinkStats()
-        self.vehicle_time_us = 0
-        self.wall_s = 0.0
+        self.time = VehicleTime()
         try:
             store = MissionStore(home_lat_deg, home_lon_deg, on_change=self._mission_changed)
         except ValueError as e:
             raise LinkError(f"home: {e}") from None
-        self.conn = self._open(url)
-        self.mav = self.conn.mav
-        self.fast = fp.FastSender(self.conn)        # framing for the periodic streams (same seq and ids as mav)
-        self._serial_fd = -1
-        self._tx_pending = bytearray()
-        if isinstance(self.conn, mavutil.mavserial):
-            self._serial_fd = self.conn.port.fileno()
-            self.conn.write = self._serial_write      # never block the loop on a full serial device
-        # datagram links frame per datagram; byte streams (serial, TCP) parse across reads
-        self._recv = self._recv_datagram if isinstance(self.conn, mavutil.mavudp) else self.conn.recv_msg
-        # "anything to read?" costs one poll(0) instead of a failing recvfrom and a parser call
-        self._poller = select.poll()
-        self._poll_fd = None
         self._texts: collections.deque = collections.deque(maxlen=STATUSTEXT_QUEUE)
         self._text_id = 0
         self._gcs_seen = False
         self._gcs_last_s = -math.inf
         self._fs_active = False
         self._fs_timeout_s = params.get("FS_GCS_TIMEOUT")
+        self.channels: list[Channel] = []
+        self.links: list[LinkContext] = []        # every channel's context, in --gcs order
+        self.routes = Routes()
+        for i, u in enumerate(urls):
+            self._open(i, u)
+        say = self.statustext
+        ardupilot = self._ardupilot
+        # the vehicle-wide handlers, wired to each other by callables (nobody reaches through the link)
+        self.missions = mp = MissionProtocol(store, core, params, self.links, ardupilot=ardupilot,
+                                             goto_item=self._goto_item, statustext=say)
+        self.param_protocol = pp = ParamProtocol(params, self.links, statustext=say)
+        self.commands = cmd = CommandHandler(
+            core, health, self.param_store, statustext=say, ardupilot=ardupilot,
+            waypoint_count=mp.waypoint_count, wire_count=mp.wire_count, set_current=mp.set_current,
+            poll_events=mp.poll_events, send_current=mp.send_current, reposition=self._reposition,
+            announce_params=pp.send_all)
+        self.guided = GuidedHandler(core, home_lat_deg, home_lon_deg, decode_point=mp.decode_point,
+                                    set_mode=cmd.set_mode, statustext=say)
+        self.pilot = PilotHandler(core, params, self.sysid, statustext=say)
+        for ch in self.channels:               # each link's own streams
+            ch.ctx.streams = ch.telemetry = Telemetry(
+                ch.ctx, core, health, perf, home_lat_deg, home_lon_deg, ardupilot=ardupilot,
+                send_current=mp.send_current, waypoint=mp.waypoint, packet_loss=ch.packet_loss)
         params.on_change(self._on_param)
-        self.missions = MissionProtocol(self, store)
-        self.commands = CommandHandler(self)
-        self.param_protocol = ParamProtocol(self)
-        self.telemetry = Telemetry(self)
-        self.guided = GuidedHandler(self)
-        self.pilot = PilotHandler(self)
-        pp, cmd, mp = self.param_protocol, self.commands, self.missions
         self._dispatch = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": cmd.handle_command,
@@ -208,110 +199,80 @@ class GcsLink:
             "MANUAL_CONTROL": self.pilot.handle,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
+        self._handle_fn = self._handle
 
-    # --- connection ---------------------------------------------------------------------------------------
-    def _open(self, url: str):
+    # --- connections --------------------------------------------------------------------------------------
+    def _open(self, index: int, url: str) -> None:
         if not isinstance(url, str) or not url.strip():
+            self.close()
             raise LinkError("--gcs: empty connection string")
         try:
-            conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=self.compid,
-                                              dialect="common", autoreconnect=False, retries=0)
+            ch = Channel(index, url, self.sysid, self.compid, self.statustext, self.time, self._count_bad)
+        except TransportError as e:
+            self.close()
+            raise LinkError(f"--gcs {url}: {e}") from None
         except Exception as e:      # socket, serial and parse errors all mean "cannot open this"
+            self.close()
             raise LinkError(f"--gcs {url}: cannot open: {e}".splitlines()[0]) from None
-        if not hasattr(conn, "mav") or not hasattr(conn, "write") or isinstance(conn, mavutil.mavlogfile):
-            raise LinkError(f"--gcs {url}: not a link (a log file?)")
-        conn.robust_parsing = True
-        conn.mav.robust_parsing = True
-        if isinstance(conn, mavutil.mavudp):
-            try:     # room for a burst (MAVProxy requests every mission item at once); capped by rmem_max
-                conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
-            except OSError:
-                pass
-        return conn
+        self.channels.append(ch)
+        self.links.append(ch.ctx)
 
-    def _readable(self) -> bool:
-        """True when the connection has bytes to read (or cannot be polled). Follows a changing fd (tcpin)."""
-        fd = self.conn.fd
-        if fd != self._poll_fd:
-            if self._poll_fd is not None:
-                self._poller.unregister(self._poll_fd)
-                self._poll_fd = None
-            if not isinstance(fd, int) or fd < 0:
-                return True
-            self._poller.register(fd, select.POLLIN)
-            self._poll_fd = fd
-        return bool(self._poller.poll(0))
+    def _count_bad(self) -> None:
+        self.health.gcs_bad += 1
 
-    def _recv_datagram(self):
-        """The next message of a datagram link: what is left of the last datagram first, then a new datagram.
+    @property
+    def stats(self) -> LinkStats:
+        """Every link's counters added up (``channels[i].stats``: one link's)."""
+        if len(self.channels) == 1:
+            return self.channels[0].stats
+        total = LinkStats()
+        for ch in self.channels:
+            total.add(ch.stats)
+        return total
 
-        A MAVLink frame never spans datagrams, so the partial frame a truncated datagram leaves in the parser is
-        dropped (counted as malformed) before the next datagram is parsed; pymavlink would otherwise glue the
-        two together and lose the next good message too.
-        """
-        conn = self.conn
-        mav = conn.mav
-        if mav.buf_len() > 0:
-            m = mav.parse_char(b"")
-            if m is not None:
-                conn.post_message(m)
-                return m
-            if mav.buf_len() > 0:
-                self.stats.rx_bad += 1
-                self.health.gcs_bad += 1
-                mav.buf = bytearray()
-                mav.buf_index = 0
-                mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-                mav.have_prefix_error = False
-        data = conn.recv()               # mavudp.recv also learns ground-station addresses (udpin)
-        if not data:
-            return None
-        m = mav.parse_char(data)
-        if m is not None:
-            conn.post_message(m)
-        return m
+    @property
+    def telemetry(self) -> Telemetry:
+        """The first link's telemetry (``channels[i].telemetry``: any link's)."""
+        return self.channels[0].telemetry
 
-    def _serial_write(self, buf) -> int:
-        """Non-blocking write to a serial device; whole messages are queued, never partly dropped."""
-        pending = self._tx_pending
-        if len(pending) + len(buf) > SERIAL_TX_BUFFER:
-            self.stats.tx_dropped += 1
-        else:
-            pending += buf
-        self._flush_serial()
-        return len(buf)
+    @property
+    def on_reboot(self):
+        """callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)."""
+        return self.commands.on_reboot
 
-    def _flush_serial(self) -> None:
-        pending = self._tx_pending
-        while pending:
-            try:
-                n = os.write(self._serial_fd, pending)
-            except BlockingIOError:
-                return
-            except OSError as e:       # the device went away: drop what is queued, keep the vehicle flying
-                self.stats.tx_errors += 1
-                self.stats.last_error = f"serial write: {e}"
-                pending.clear()
-                return
-            if n <= 0:
-                return
-            del pending[:n]
+    @on_reboot.setter
+    def on_reboot(self, fn) -> None:
+        self.commands.on_reboot = fn
+
+    @property
+    def vehicle_time_us(self) -> int:
+        return self.time.us
+
+    @property
+    def wall_s(self) -> float:
+        return self.time.wall_s
+
+    def tx_msgs(self) -> int:
+        """Messages framed by the vehicle on all links (routed ones not counted)."""
+        return sum(ch.mav.total_packets_sent for ch in self.channels)
 
     def close(self) -> None:
-        """Send what is queued (STATUSTEXTs, a serial backlog), then close the connection."""
+        """Send what is queued (STATUSTEXTs, TCP and serial backlogs), then close every connection."""
         try:
             self._send_texts(len(self._texts))
-            if self._serial_fd >= 0:
-                self._flush_serial()
+            for ch in self.channels:
+                ch.flush()
         finally:
-            try:
-                self.conn.close()
-            except Exception:
-                pass
+            for ch in self.channels:
+                try:
+                    ch.close()
+                except Exception:
+                    pass
 
     # --- main entry ---------------------------------------------------------------------------------------
     def update(self, vehicle_time_us: int, wall_s: float) -> None:
-        """Receive and handle what arrived, run protocol timers, send the telemetry due at ``vehicle_time_us``.
+        """Receive and handle what arrived on every link, run protocol timers, send the telemetry due at
+        ``vehicle_time_us`` on each link.
 
         Parameters
         ----------
@@ -320,55 +281,40 @@ class GcsLink:
         wall_s : float
             A monotonic wall clock, s: protocol timeouts and the ground-station-loss failsafe.
         """
-        self.vehicle_time_us = vehicle_time_us
-        self.wall_s = wall_s
-        if self._readable() or self.mav.buf_len() > 0:
-            recv = self._recv
-            stats = self.stats
-            clock = time.perf_counter
-            end = clock() + RX_BUDGET_S
-            for _ in range(MAX_RX_PER_UPDATE):
-                if clock() > end:                  # a flood: the rest waits for the next update
-                    break
-                try:
-                    m = recv()
-                except Exception as e:     # a socket or serial error, or a parser corner case: drop, go on
-                    stats.rx_bad += 1
-                    self.health.gcs_bad += 1
-                    stats.last_error = f"receive: {e}"
-                    break
-                if m is None:
-                    break
-                self._handle(m, wall_s)
+        t = self.time
+        t.us = vehicle_time_us
+        t.wall_s = wall_s
+        for ch in self.channels:
+            if ch.pending():
+                ch.receive(self._handle_fn, MAX_RX_PER_UPDATE, time.perf_counter() + RX_BUDGET_S)
         if self.missions.upload is not None:
             self.missions.update(wall_s)
         self._check_gcs(wall_s)
         self.pilot.update(wall_s)
         self.missions.poll_events()
         self.param_protocol.update()
-        self.telemetry.update(vehicle_time_us, wall_s)
+        for ch in self.channels:
+            ch.telemetry.update(vehicle_time_us, wall_s)
         if self._texts:
             self._send_texts(MAX_STATUSTEXT_PER_UPDATE)
-        if self._tx_pending:
-            self._flush_serial()
+        for ch in self.channels:
+            ch.flush()
 
-    def _handle(self, m, wall_s: float) -> None:
-        stats = self.stats
-        mtype = m.get_type()
-        if mtype == "BAD_DATA":
-            stats.rx_bad += 1
-            self.health.gcs_bad += 1
-            return
-        stats.rx_msgs += 1
-        if m.get_srcSystem() == self.sysid and m.get_srcComponent() == self.compid:
+    def _handle(self, ch: Channel, m) -> None:
+        stats = ch.stats
+        src_sys, src_comp = m.get_srcSystem(), m.get_srcComponent()
+        if src_sys == self.sysid and src_comp == self.compid:
             stats.rx_unexpected += 1            # our own messages echoed back
             return
+        mtype = m.get_type()
+        if len(self.channels) > 1 and self._route(ch, m, src_sys, src_comp):
+            return                              # for another system only: forwarded, not ours
         fn = self._dispatch.get(mtype)
         if fn is None:
             stats.rx_unexpected += 1
             return
         try:
-            fn(m, wall_s)
+            fn(ch.ctx, m, self.time.wall_s)
         except Exception as e:               # a message no handler expected (wrong field values, ...): dropped
             stats.rx_errors += 1
             self.health.gcs_bad += 1
@@ -376,43 +322,73 @@ class GcsLink:
             if stats.rx_errors <= 3:
                 print(f"gcs link: dropped {mtype}: {type(e).__name__}: {e}", file=sys.stderr)
 
+    def _route(self, ch: Channel, m, src_sys: int, src_comp: int) -> bool:
+        """MAVLink routing: learn where the sender is, forward the message to the links it is meant for (never
+        back to ``ch``). True when it is for another system or component only (not to be handled here)."""
+        routes = self.routes
+        routes.learn(src_sys, src_comp, ch.index)
+        ts, tc = target_of(m)
+        if ts == self.sysid and tc in (0, self.compid):
+            if tc == 0:                              # every component of this system: ours, and any elsewhere
+                self._forward(ch, m, routes.links_of(ts, 0, ch.index))
+            return False
+        if ts == 0:                                  # broadcast: every other link, and ours too
+            self._forward(ch, m, routes.all_but(ch.index, len(self.channels)))
+            return False
+        self._forward(ch, m, routes.links_of(ts, tc, ch.index))   # another system, or another component of ours
+        return True
+
+    def _forward(self, ch: Channel, m, targets) -> None:
+        if not targets:
+            return
+        buf = m.get_msgbuf()
+        for i in targets:
+            self.channels[i].write_raw(buf)
+        ch.stats.routed += 1
+
     def _mission_guard(self, fn):
         """Mission messages addressed to another system are not ours."""
-        def handler(m, wall_s):
-            if getattr(m, "target_system", 0) not in (0, self.sysid):
-                self.stats.rx_unexpected += 1
+        sysid = self.sysid
+
+        def handler(ctx, m, wall_s):
+            if getattr(m, "target_system", 0) not in (0, sysid):
+                ctx.stats.rx_unexpected += 1
                 return
-            fn(m, wall_s)
+            fn(ctx, m, wall_s)
         return handler
 
-    def guarded_send(self, fn, *args) -> None:
-        """Call a message builder; a build or write error is counted, never raised into the loop."""
-        try:
-            fn(*args)
-        except Exception as e:
-            self.stats.tx_errors += 1
-            self.stats.last_error = f"send {getattr(fn, '__name__', fn)}: {type(e).__name__}: {e}"
+    def _ardupilot(self) -> bool:
+        """True when HEARTBEAT announces MAV_AUTOPILOT_ARDUPILOTMEGA (param GCS_ARDUPILOT)."""
+        return self.params.get("GCS_ARDUPILOT") >= 0.5
+
+    ardupilot = property(_ardupilot)
+
+    def _goto_item(self, ctx, m, wall_s: float) -> None:
+        self.guided.goto_item(ctx, m, wall_s)
+
+    def _reposition(self, ctx, p, m):
+        return self.guided.reposition(ctx, p, m)
 
     # --- messages in --------------------------------------------------------------------------------------
-    def _on_heartbeat(self, m, wall_s: float) -> None:
+    def _on_heartbeat(self, ctx, m, wall_s: float) -> None:
         if m.type == mavlink.MAV_TYPE_GCS:
             self._gcs_seen = True
             self._gcs_last_s = wall_s
 
-    def _on_timesync(self, m, wall_s: float) -> None:
+    def _on_timesync(self, ctx, m, wall_s: float) -> None:
         if m.tc1 == 0:            # a request: answer with our clock (vehicle time, ns) and the sender's stamp
-            self.mav.timesync_send(self.vehicle_time_us * 1000, m.ts1)
+            ctx.mav.timesync_send(ctx.now_us * 1000, m.ts1)
 
-    def _on_ftp(self, m, wall_s: float) -> None:
+    def _on_ftp(self, ctx, m, wall_s: float) -> None:
         """MAVLink FTP is not served: a NAK at once (``link/ftp.py``), so that clients fall back without waiting."""
-        if m.target_system not in (0, self.sysid) or m.target_component not in (0, self.compid):
-            self.stats.rx_unexpected += 1
+        if not ctx.for_us(m.target_system, m.target_component):
+            ctx.stats.rx_unexpected += 1
             return
         payload = nak_payload(m.payload)
         if payload is None:
-            self.stats.rx_unexpected += 1
+            ctx.stats.rx_unexpected += 1
             return
-        self.mav.file_transfer_protocol_send(0, m.get_srcSystem(), m.get_srcComponent(), payload)
+        ctx.mav.file_transfer_protocol_send(0, m.get_srcSystem(), m.get_srcComponent(), payload)
 
     # --- ground-station-loss failsafe ---------------------------------------------------------------------
     def _on_param(self, name: str, value: float) -> None:
@@ -450,30 +426,9 @@ class GcsLink:
             health.gcs_ok = True
 
     # --- messages out -------------------------------------------------------------------------------------
-    @property
-    def ardupilot(self) -> bool:
-        """True when HEARTBEAT announces MAV_AUTOPILOT_ARDUPILOTMEGA (param GCS_ARDUPILOT)."""
-        return self.params.get("GCS_ARDUPILOT") >= 0.5
-
-    def send_heartbeat(self, now_us: int = 0) -> None:
-        core, health = self.core, self.health
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if core.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if health.failsafe or core.fault:
-            status = mavlink.MAV_STATE_CRITICAL
-        elif core.armed:
-            status = mavlink.MAV_STATE_ACTIVE
-        else:
-            status = mavlink.MAV_STATE_STANDBY
-        autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.ardupilot else mavlink.MAV_AUTOPILOT_GENERIC
-        self.fast.send(fp.HEARTBEAT, mavlink.MAV_TYPE_SUBMARINE, autopilot, base, int(core.mode), status, 3)
-
-    def send_autopilot_version(self, now_us: int = 0) -> None:
-        self.mav.autopilot_version_send(CAPABILITIES, _SWVER, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
-
     def statustext(self, severity: int, text: str) -> None:
-        """Queue a STATUSTEXT (sent at the next update, or by ``close``); text above 50 characters is chunked."""
+        """Queue a STATUSTEXT for every link (sent at the next update, or by ``close``); text above 50 characters
+        is chunked."""
         text = " ".join(str(text).split())           # one line
         self._texts.append((int(severity), text))
 
@@ -483,14 +438,16 @@ class GcsLink:
             n -= 1
             raw = text.encode("ascii", errors="replace")
             if len(raw) <= 50:
-                self.guarded_send(self.mav.statustext_send, severity, raw, 0, 0)
+                for ctx in self.links:
+                    ctx.guarded_send(ctx.mav.statustext_send, severity, raw, 0, 0)
                 continue
             self._text_id = self._text_id % 65535 + 1     # id != 0 marks a chunked text (MAVLink 2)
             chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
             if len(chunks[-1]) == 50 and len(chunks) < 255:
                 chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
-            for k, chunk in enumerate(chunks):
-                self.guarded_send(self.mav.statustext_send, severity, chunk, self._text_id, k)
+            for ctx in self.links:
+                for k, chunk in enumerate(chunks):
+                    ctx.guarded_send(ctx.mav.statustext_send, severity, chunk, self._text_id, k)
 
     # --- mission hand-over to the core --------------------------------------------------------------------
     def _mission_changed(self, items) -> None:

@@ -22,7 +22,7 @@ accepted target is answered with POSITION_TARGET_LOCAL_NED, the target as the ve
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -32,7 +32,7 @@ from firmware_py.mission.store import (FRAME_GLOBAL, FRAME_LOCAL_NED, GLOBAL_FRA
 from firmware_py.modes import Mode
 
 if TYPE_CHECKING:   # pragma: no cover
-    from firmware_py.link.gcs import GcsLink
+    from firmware_py.link.context import LinkContext
 
 __all__ = ["GuidedHandler"]
 
@@ -45,29 +45,40 @@ _TEXT_EVERY_S = 1.0
 
 
 class GuidedHandler:
-    """GUIDED targets for one link (see the module docstring).
+    """GUIDED targets, from any link (see the module docstring).
+
+    What it acts on is given once: the core and home; the waypoint validation (the mission protocol's) and the
+    mode change (the command handler's) are callables. Per message it gets the context of the link the message
+    came in on, and answers there.
 
     Usage::
 
-        guided = GuidedHandler(link)
-        guided.handle_local(msg, wall_s)      # SET_POSITION_TARGET_LOCAL_NED
-        guided.handle_global(msg, wall_s)     # SET_POSITION_TARGET_GLOBAL_INT
-        guided.goto_item(msg, wall_s)         # MISSION_ITEM(_INT) with current = 2
-        guided.reposition(p, m)               # MAV_CMD_DO_REPOSITION: (MAV_RESULT, after)
+        guided = GuidedHandler(core, home_lat_deg, home_lon_deg, decode_point=..., set_mode=..., statustext=...)
+        guided.handle_local(ctx, msg, wall_s)      # SET_POSITION_TARGET_LOCAL_NED
+        guided.handle_global(ctx, msg, wall_s)     # SET_POSITION_TARGET_GLOBAL_INT
+        guided.goto_item(ctx, msg, wall_s)         # MISSION_ITEM(_INT) with current = 2
+        guided.reposition(ctx, p, m)               # MAV_CMD_DO_REPOSITION: (MAV_RESULT, after)
     """
 
-    def __init__(self, link: "GcsLink"):
-        self.link = link
+    def __init__(self, core, home_lat_deg: float, home_lon_deg: float, *,
+                 decode_point: Callable[[int, float, float, float, bool], tuple[float, float, float]],
+                 set_mode: Callable[[int, str], int], statustext: Callable[[int, str], None]):
+        self.core = core
+        self.home_lat_deg = float(home_lat_deg)
+        self.home_lon_deg = float(home_lon_deg)
+        self._decode = decode_point
+        self._set_mode = set_mode
+        self._statustext = statustext
         self.accepted = 0
         self.refused = 0
         self.ignored = 0
         self._text_due = -math.inf
 
     # --- messages -----------------------------------------------------------------------------------------
-    def handle_local(self, m, wall_s: float) -> None:
-        if not self._takes(m, wall_s):
+    def handle_local(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if not self._takes(ctx, m, wall_s):
             return
-        st = self.link.core.state
+        st = self.core.state
         x, y, z = float(m.x), float(m.y), float(m.z)
         frame = m.coordinate_frame
         if frame == FRAME_LOCAL_NED:
@@ -82,11 +93,11 @@ class GuidedHandler:
             return
         n0, e0, d0 = self._target()                   # an ignored axis keeps the current target's value
         mask = m.type_mask
-        self._apply_item(FRAME_LOCAL_NED, n0 if mask & 1 else n, e0 if mask & 2 else e, d0 if mask & 4 else d,
+        self._apply_item(ctx, FRAME_LOCAL_NED, n0 if mask & 1 else n, e0 if mask & 2 else e, d0 if mask & 4 else d,
                          False, wall_s)
 
-    def handle_global(self, m, wall_s: float) -> None:
-        if not self._takes(m, wall_s):
+    def handle_global(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if not self._takes(ctx, m, wall_s):
             return
         mask = m.type_mask
         frame = m.coordinate_frame
@@ -94,18 +105,17 @@ class GuidedHandler:
             self._refuse(wall_s, f"frame {frame} not supported (GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT)")
             return
         n0, e0, d0 = self._target()
-        lat0, lon0 = geo.global_from_ned(n0, e0, self.link.home_lat_deg, self.link.home_lon_deg)
+        lat0, lon0 = geo.global_from_ned(n0, e0, self.home_lat_deg, self.home_lon_deg)
         lat = lat0 if mask & 1 else m.lat_int * 1e-7
         lon = lon0 if mask & 2 else m.lon_int * 1e-7
         alt = -d0 if mask & 4 else float(m.alt)
-        self._apply_item(frame, lat, lon, alt, False, wall_s)
+        self._apply_item(ctx, frame, lat, lon, alt, False, wall_s)
 
-    def goto_item(self, m, wall_s: float) -> None:
+    def goto_item(self, ctx: "LinkContext", m, wall_s: float) -> None:
         """MISSION_ITEM(_INT) with current = 2: go there in GUIDED; MISSION_ACK ACCEPTED, or ERROR with a reason."""
-        link = self.link
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
         result = mavlink.MAV_MISSION_ACCEPTED
-        if link.core.mode != Mode.GUIDED:
+        if self.core.mode != Mode.GUIDED:
             result = mavlink.MAV_MISSION_ERROR
             self._say(wall_s, "Guided goto refused: not in GUIDED", force=True)
             self.ignored += 1
@@ -115,30 +125,30 @@ class GuidedHandler:
             self.refused += 1
         else:
             try:
-                self._set(*self._decode(m.frame, m.x, m.y, m.z, m.get_type() == "MISSION_ITEM_INT"))
+                self._set(ctx, *self._decode(m.frame, m.x, m.y, m.z, m.get_type() == "MISSION_ITEM_INT"))
             except MissionItemError as e:
                 result = e.result
                 self._say(wall_s, f"Guided goto refused: {e}", force=True)
                 self.refused += 1
-        link.guarded_send(link.mav.mission_ack_send, sysid, compid, result, mavlink.MAV_MISSION_TYPE_MISSION)
+        ctx.guarded_send(ctx.mav.mission_ack_send, sysid, compid, result, mavlink.MAV_MISSION_TYPE_MISSION)
 
-    def reposition(self, p, m):
+    def reposition(self, ctx: "LinkContext", p, m):
         """MAV_CMD_DO_REPOSITION: (MAV_RESULT, action after the ACK)."""
-        link = self.link
+        core = self.core
         flags = p[1] if p[1] == p[1] else 0.0
         if not (math.isfinite(flags) and flags == math.floor(flags) and 0 <= flags < 256):
             return mavlink.MAV_RESULT_DENIED, None
         change_mode = bool(int(flags) & 1)               # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-        if link.core.mode != Mode.GUIDED and not change_mode:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, "Reposition refused: not in GUIDED")
+        if core.mode != Mode.GUIDED and not change_mode:
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, "Reposition refused: not in GUIDED")
             return mavlink.MAV_RESULT_DENIED, None
         is_int = m.get_type() == "COMMAND_INT"
         frame = m.frame if is_int else FRAME_GLOBAL
         if frame not in GLOBAL_FRAMES:
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: frame {frame} not supported")
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: frame {frame} not supported")
             return mavlink.MAV_RESULT_DENIED, None
         n0, e0, d0 = self._target()
-        lat0, lon0 = geo.global_from_ned(n0, e0, link.home_lat_deg, link.home_lon_deg)
+        lat0, lon0 = geo.global_from_ned(n0, e0, self.home_lat_deg, self.home_lon_deg)
         scale = 1e-7 if is_int else 1.0
         lat, lon, alt = p[4] * scale, p[5] * scale, p[6]
         if is_int and (p[4] == 0 and p[5] == 0):          # COMMAND_INT cannot carry NaN: 0, 0 means "unchanged"
@@ -151,22 +161,22 @@ class GuidedHandler:
             n, e, d = self._decode(frame, lat, lon, alt, False)
         except MissionItemError as err:
             self.refused += 1
-            link.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: {err}")
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"Reposition refused: {err}")
             return mavlink.MAV_RESULT_DENIED, None
-        if link.core.mode != Mode.GUIDED:
-            result = link.commands.set_mode(Mode.GUIDED, "GUIDED")
+        if core.mode != Mode.GUIDED:
+            result = self._set_mode(Mode.GUIDED, "GUIDED")
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 return result, None
-        self._set(n, e, d)
+        self._set(ctx, n, e, d)
         return mavlink.MAV_RESULT_ACCEPTED, None
 
     # --- internals ----------------------------------------------------------------------------------------
-    def _takes(self, m, wall_s: float) -> bool:
+    def _takes(self, ctx: "LinkContext", m, wall_s: float) -> bool:
         """A SET_POSITION_TARGET_* for us, in GUIDED, with a position in it (else counted, said, dropped)."""
-        if not self.link.commands.for_us(m.target_system, m.target_component):
-            self.link.stats.rx_unexpected += 1
+        if not ctx.for_us(m.target_system, m.target_component):
+            ctx.stats.rx_unexpected += 1
             return False
-        if self.link.core.mode != Mode.GUIDED:
+        if self.core.mode != Mode.GUIDED:
             self.ignored += 1
             self._say(wall_s, "Position target ignored: not in GUIDED")
             return False
@@ -177,38 +187,23 @@ class GuidedHandler:
 
     def _target(self) -> tuple[float, float, float]:
         """The current guided target (north, east, depth), or the vehicle's position before there is one."""
-        core = self.link.core
+        core = self.core
         if core.guided_target is not None:
             return core.guided_target
         st = core.state
         return st.x, st.y, st.z
 
-    def _apply_item(self, frame: int, x: float, y: float, z: float, is_int: bool, wall_s: float) -> None:
+    def _apply_item(self, ctx, frame: int, x: float, y: float, z: float, is_int: bool, wall_s: float) -> None:
         try:
-            self._set(*self._decode(frame, x, y, z, is_int))
+            self._set(ctx, *self._decode(frame, x, y, z, is_int))
         except MissionItemError as err:
             self._refuse(wall_s, err)
 
-    def _decode(self, frame: int, x, y, z, is_int: bool) -> tuple[float, float, float]:
-        """(north, east, depth) of a point, validated like a mission waypoint (the store's decode)."""
-        missions = self.link.missions
-        store = missions.store
-        store.limits = missions.limits()
-        it = store.decode(1, frame, MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), x, y, z, is_int=is_int,
-                          label="")             # a target is not a mission item: the reason alone
-        return it.north_m, it.east_m, it.depth_m
-
-    def _set(self, n: float, e: float, d: float) -> None:
+    def _set(self, ctx: "LinkContext", n: float, e: float, d: float) -> None:
         """The core's GUIDED target (applied at once in GUIDED), then POSITION_TARGET_LOCAL_NED as feedback."""
-        self.link.core.set_guided_target(n, e, d)       # finite: _decode has checked it
+        self.core.set_guided_target(n, e, d)       # finite: decode_point has checked it
         self.accepted += 1
-        self.link.guarded_send(self._send_feedback, self.link.core.guided_target)
-
-    def _send_feedback(self, target: tuple[float, float, float]) -> None:
-        link = self.link
-        n, e, d = target
-        link.mav.position_target_local_ned_send(int(link.vehicle_time_us // 1000) & 0xFFFFFFFF, FRAME_LOCAL_NED,
-                                                _FEEDBACK_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ctx.guarded_send(_send_feedback, ctx, self.core.guided_target)
 
     def _refuse(self, wall_s: float, why: str) -> None:
         self.refused += 1
@@ -217,4 +212,10 @@ class GuidedHandler:
     def _say(self, wall_s: float, text: str, force: bool = False) -> None:
         if force or wall_s >= self._text_due:
             self._text_due = wall_s + _TEXT_EVERY_S
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+            self._statustext(mavlink.MAV_SEVERITY_WARNING, text)
+
+
+def _send_feedback(ctx: "LinkContext", target: tuple[float, float, float]) -> None:
+    n, e, d = target
+    ctx.mav.position_target_local_ned_send(int(ctx.now_us // 1000) & 0xFFFFFFFF, FRAME_LOCAL_NED,
+                                           _FEEDBACK_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

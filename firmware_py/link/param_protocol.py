@@ -14,14 +14,14 @@
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.params import ParamError
 
 if TYPE_CHECKING:   # pragma: no cover
-    from firmware_py.link.gcs import GcsLink
+    from firmware_py.link.context import LinkContext
 
 __all__ = ["ParamProtocol", "PARAMS_PER_UPDATE"]
 
@@ -36,52 +36,62 @@ def _param_id(raw) -> str:
 
 
 class ParamProtocol:
-    """Vehicle side of the parameter protocol for one link.
+    """Vehicle side of the parameter protocol, for every link: a request is answered on the link that asked (a
+    list is sent there, a slice per update, each link its own list in progress); the new value of a PARAM_SET
+    goes to every link, as ArduPilot does, so that every ground station's copy stays current.
 
     Usage::
 
-        pp = ParamProtocol(link)
-        pp.handle_*(msg, wall_s)        # PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET
-        pp.update()                     # sends the next slice of a list in progress
+        pp = ParamProtocol(params, links, statustext=...)
+        pp.handle_*(ctx, msg, wall_s)   # PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET
+        pp.update()                     # sends the next slice of each list in progress
     """
 
-    def __init__(self, link: "GcsLink"):
-        self.link = link
-        self.params = link.params
-        self._list_next = -1          # next index of a list in progress, -1 = none
+    def __init__(self, params, links: Sequence["LinkContext"], *, statustext: Callable[[int, str], None]):
+        self.params = params
+        self.links = links
+        self._say = statustext
+        self._list_next: dict[int, int] = {}     # channel -> next index of its list in progress
         self.sets_ok = 0
         self.sets_refused = 0
 
-    def send_value(self, index: int) -> None:
+    def send_value(self, ctx: "LinkContext", index: int) -> None:
         t = self.params
         name = t.name_at(index)
         d = t.defs(name)
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if d.integer else mavlink.MAV_PARAM_TYPE_REAL32
-        self.link.mav.param_value_send(name.encode("ascii"), float(t.get(name)), ptype, len(t), index)
+        ctx.mav.param_value_send(name.encode("ascii"), float(t.get(name)), ptype, len(t), index)
 
-    def handle_request_list(self, m, wall_s: float) -> None:
-        if not self.link.commands.for_us(m.target_system, m.target_component):
+    def handle_request_list(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if not ctx.for_us(m.target_system, m.target_component):
             return
-        self.send_all()
+        self._list_next[ctx.chan] = 0
 
     def send_all(self) -> None:
-        """Start (or restart) sending every parameter, a slice per ``update``; also after the vehicle itself
-        changed values (MAV_CMD_PREFLIGHT_STORAGE read or reset), so ground stations see the new ones."""
-        self._list_next = 0
+        """Start (or restart) sending every parameter on every link, a slice per ``update``: after the vehicle
+        itself changed values (MAV_CMD_PREFLIGHT_STORAGE read or reset), so ground stations see the new ones."""
+        for ctx in self.links:
+            self._list_next[ctx.chan] = 0
 
     def update(self) -> None:
-        i = self._list_next
-        if i < 0:
+        if not self._list_next:
             return
         n = len(self.params)
-        end = min(n, i + PARAMS_PER_UPDATE)
-        while i < end:
-            self.link.guarded_send(self.send_value, i)
-            i += 1
-        self._list_next = i if i < n else -1
+        for ctx in self.links:
+            i = self._list_next.get(ctx.chan, -1)
+            if i < 0:
+                continue
+            end = min(n, i + PARAMS_PER_UPDATE)
+            while i < end:
+                ctx.guarded_send(self.send_value, ctx, i)
+                i += 1
+            if i < n:
+                self._list_next[ctx.chan] = i
+            else:
+                del self._list_next[ctx.chan]
 
-    def handle_request_read(self, m, wall_s: float) -> None:
-        if not self.link.commands.for_us(m.target_system, m.target_component):
+    def handle_request_read(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if not ctx.for_us(m.target_system, m.target_component):
             return
         t = self.params
         try:
@@ -91,23 +101,27 @@ class ParamProtocol:
             else:
                 index = t.index(_param_id(m.param_id))
         except ParamError:
-            self.link.stats.rx_unexpected += 1      # unknown: the protocol sends nothing back
+            ctx.stats.rx_unexpected += 1      # unknown: the protocol sends nothing back
             return
-        self.send_value(index)
+        self.send_value(ctx, index)
 
-    def handle_set(self, m, wall_s: float) -> None:
-        if not self.link.commands.for_us(m.target_system, m.target_component):
+    def handle_set(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if not ctx.for_us(m.target_system, m.target_component):
             return
         name = _param_id(m.param_id)
         t = self.params
         if name not in t:
             self.sets_refused += 1
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: unknown parameter {name!r}")
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: unknown parameter {name!r}")
             return
         try:
             t.set(name, float(m.param_value))
             self.sets_ok += 1
         except ParamError as e:
             self.sets_refused += 1
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")
-        self.send_value(t.index(name))
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")
+        index = t.index(name)
+        self.send_value(ctx, index)                    # the answer, on the link that asked
+        for other in self.links:                       # and the value, for everyone else's copy
+            if other is not ctx:
+                other.guarded_send(self.send_value, other, index)

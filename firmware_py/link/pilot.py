@@ -14,14 +14,14 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.params import ParamDef
 
 if TYPE_CHECKING:   # pragma: no cover
-    from firmware_py.link.gcs import GcsLink
+    from firmware_py.link.context import LinkContext
 
 __all__ = ["PilotHandler", "PILOT_PARAMS"]
 
@@ -44,28 +44,30 @@ def _axis(v: int, lo: float, hi: float, centre: float, half: float) -> float:
 
 
 class PilotHandler:
-    """MANUAL_CONTROL for one link.
+    """MANUAL_CONTROL, from any link; the pilot-input timeout for the vehicle.
 
     Usage::
 
-        pilot = PilotHandler(link)
-        pilot.handle(msg, wall_s)     # MANUAL_CONTROL
-        pilot.update(wall_s)          # every link update: the pilot-loss timeout
+        pilot = PilotHandler(core, params, sysid, statustext=...)
+        pilot.handle(ctx, msg, wall_s)     # MANUAL_CONTROL
+        pilot.update(wall_s)               # every link update: the pilot-loss timeout
     """
 
-    def __init__(self, link: "GcsLink"):
-        self.link = link
+    def __init__(self, core, params, sysid: int, *, statustext: Callable[[int, str], None]):
+        self.core = core
+        self.params = params
+        self.sysid = sysid
+        self._say = statustext
         self.received = 0
         self.timeouts = 0
         self._last_s = -math.inf
         self._live = False
-        p = link.params
-        self._timeout_s = p.get("PILOT_TIMEOUT")
-        self._rates(p.get("PILOT_YAW_RATE"), p.get("PILOT_CLIMB"))
-        p.on_change(self._on_param)
+        self._timeout_s = params.get("PILOT_TIMEOUT")
+        self._rates(params.get("PILOT_YAW_RATE"), params.get("PILOT_CLIMB"))
+        params.on_change(self._on_param)
 
     def _rates(self, yaw_deg_s: float, climb_m_s: float) -> None:
-        pi = self.link.core.pilot
+        pi = self.core.pilot
         pi.yaw_rate_rad_s = math.radians(yaw_deg_s)
         pi.climb_m_s = climb_m_s
 
@@ -73,15 +75,14 @@ class PilotHandler:
         if name == "PILOT_TIMEOUT":
             self._timeout_s = value
         elif name in ("PILOT_YAW_RATE", "PILOT_CLIMB"):
-            p = self.link.params
+            p = self.params
             self._rates(p.get("PILOT_YAW_RATE"), p.get("PILOT_CLIMB"))
 
-    def handle(self, m, wall_s: float) -> None:
-        link = self.link
-        if m.target not in (0, link.sysid):
-            link.stats.rx_unexpected += 1
+    def handle(self, ctx: "LinkContext", m, wall_s: float) -> None:
+        if m.target not in (0, self.sysid):
+            ctx.stats.rx_unexpected += 1
             return
-        pi = link.core.pilot
+        pi = self.core.pilot
         pi.surge = _axis(m.x, -1000.0, 1000.0, 0.0, 1000.0)
         pi.yaw = _axis(m.r, -1000.0, 1000.0, 0.0, 1000.0)
         pi.heave = _axis(m.z, 0.0, 1000.0, 500.0, 500.0)
@@ -90,13 +91,12 @@ class PilotHandler:
         if not self._live:
             self._live = True
             if self.received > 1:
-                link.statustext(mavlink.MAV_SEVERITY_INFO, "Pilot input back")
+                self._say(mavlink.MAV_SEVERITY_INFO, "Pilot input back")
 
     def update(self, wall_s: float) -> None:
         if self._live and wall_s - self._last_s > self._timeout_s:
             self._live = False
             self.timeouts += 1
-            pi = self.link.core.pilot
+            pi = self.core.pilot
             pi.surge = pi.heave = pi.yaw = 0.0
-            self.link.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                 f"Pilot input lost for {self._timeout_s:g} s: sticks neutral")
+            self._say(mavlink.MAV_SEVERITY_WARNING, f"Pilot input lost for {self._timeout_s:g} s: sticks neutral")

@@ -16,6 +16,7 @@ Default intervals (vehicle time): position and attitude 10 Hz, thrusts 10 Hz, VF
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import TYPE_CHECKING, Callable
@@ -26,9 +27,16 @@ from firmware_py import geo
 from firmware_py.link import fastpack as fp
 
 if TYPE_CHECKING:   # pragma: no cover
-    from firmware_py.link.gcs import GcsLink
+    from firmware_py.link.context import LinkContext
 
-__all__ = ["Stream", "Telemetry", "DEFAULT_INTERVALS_US", "ned_velocity", "PERF_NAMES", "pwm_from_command"]
+__all__ = ["CAPABILITIES", "SWVER", "Stream", "Telemetry", "DEFAULT_INTERVALS_US", "ned_velocity", "PERF_NAMES", "pwm_from_command"]
+
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED     # GUIDED targets (link/guided.py)
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
+SWVER = (0 << 24) | (1 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV   # 0.1.0-dev
 
 # MAVLink message id -> default interval in vehicle microseconds
 DEFAULT_INTERVALS_US: dict[int, int] = {
@@ -149,21 +157,36 @@ class Stream:
 
 
 class Telemetry:
-    """The periodic streams of one ground-station link.
+    """The periodic streams of one ground-station link (each link has its own, with its own rates).
+
+    What it reads is given once: the core, the health record, the perf counters, home; what it needs of the
+    mission protocol (MISSION_CURRENT, the current waypoint) and the autopilot flavour are callables; it sends
+    through its link's context.
 
     Usage::
 
-        tel = Telemetry(link)
+        tel = Telemetry(ctx, core, health, perf, home_lat_deg, home_lon_deg, ardupilot=..., send_current=...,
+                        waypoint=..., packet_loss=...)
         tel.update(vehicle_time_us, wall_s)         # every link update: sends what is due
         tel.set_interval(msg_id, interval_us)       # SET_MESSAGE_INTERVAL: -1 off, 0 default, > 0 interval
         tel.send_now(msg_id, vehicle_time_us)       # REQUEST_MESSAGE
     """
 
-    def __init__(self, link: "GcsLink"):
-        self.link = link
-        self.core = link.core
+    def __init__(self, ctx: "LinkContext", core, health, perf, home_lat_deg: float, home_lon_deg: float, *,
+                 ardupilot: Callable[[], bool], send_current: Callable[["LinkContext", int], None],
+                 waypoint: Callable[[int], object], packet_loss: Callable[[], float]):
+        self.ctx = ctx
+        self.core = core
+        self.health = health
+        self.perf = perf
+        self.home_lat_deg = float(home_lat_deg)
+        self.home_lon_deg = float(home_lon_deg)
+        self._ardupilot = ardupilot
+        self._waypoint = waypoint
+        self._packet_loss = packet_loss
+        self.fast = ctx.fast
         builders = {
-            mavlink.MAVLINK_MSG_ID_HEARTBEAT: link.send_heartbeat,
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.send_heartbeat,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: self.send_sys_status,
             mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: self.send_system_time,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: self.send_attitude,
@@ -171,7 +194,7 @@ class Telemetry:
             mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.send_global_position,
             mavlink.MAVLINK_MSG_ID_VFR_HUD: self.send_vfr_hud,
             mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.send_nav_controller,
-            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: link.missions.send_current,
+            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: functools.partial(send_current, ctx),
             mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.send_servo_output,
             mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.send_actuator_output,
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: self.send_home_position,
@@ -214,7 +237,7 @@ class Telemetry:
 
     def _emit(self, s: Stream, now_us: int) -> None:
         s.sent += 1
-        self.link.guarded_send(s.send, now_us)
+        self.ctx.guarded_send(s.send, now_us)
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 disables, 0 restores the default, > 0 sets it (us). False: no such stream."""
@@ -244,46 +267,64 @@ class Telemetry:
         s = self.streams.get(msg_id)
         if s is None:
             return False
-        self.link.guarded_send(s.send, now_us)
+        self.ctx.guarded_send(s.send, now_us)
         return True
 
     # --- builders -----------------------------------------------------------------------------------------
+    def send_heartbeat(self, now_us: int = 0) -> None:
+        core, health = self.core, self.health
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if core.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if health.failsafe or core.fault:
+            status = mavlink.MAV_STATE_CRITICAL
+        elif core.armed:
+            status = mavlink.MAV_STATE_ACTIVE
+        else:
+            status = mavlink.MAV_STATE_STANDBY
+        autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self._ardupilot() else mavlink.MAV_AUTOPILOT_GENERIC
+        self.fast.send(fp.HEARTBEAT, mavlink.MAV_TYPE_SUBMARINE, autopilot, base, int(core.mode), status, 3)
+
+    def send_autopilot_version(self, now_us: int = 0) -> None:
+        self.ctx.mav.autopilot_version_send(CAPABILITIES, SWVER, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                                            self.ctx.sysid)
+
     def send_sys_status(self, now_us: int) -> None:
-        link, core, health = self.link, self.core, self.link.health
+        core, health, stats = self.core, self.health, self.ctx.stats
         failing = 0
         if not health.plant_ok:
             failing |= _SENSORS | _PREARM     # no fresh state: no sensors, and arming is refused unless forced
         if core.fault:
             failing |= _MOTORS | _PREARM      # the NaN guard holds the thrusters at zero
         control_enabled = _CONTROL if core.armed else 0
-        load = link.perf.load if link.perf is not None else 0.0
-        link.fast.send(
+        load = self.perf.load if self.perf is not None else 0.0
+        self.fast.send(
             fp.SYS_STATUS, _PRESENT, _SENSORS | control_enabled | _MOTORS | _PREARM, _HEALTH_ALL & ~failing,
             _u16(load * 1000.0),            # 0.1 %
             65535, -1, -1,                  # no battery model: voltage unknown, current and remaining unknown
-            _u16(link.conn.packet_loss() * 100.0),   # drop rate of what the ground station sent, 0.01 %
-            _u16(link.stats.rx_bad),
-            _u16(link.stats.rx_unexpected), _u16(health.plant_bad), _u16(health.plant_timeouts),
-            _u16(link.stats.tx_dropped), 0, 0, 0)
+            _u16(self._packet_loss() * 100.0),   # drop rate of what the ground stations sent, 0.01 %
+            _u16(stats.rx_bad),
+            _u16(stats.rx_unexpected), _u16(health.plant_bad), _u16(health.plant_timeouts),
+            _u16(stats.tx_dropped), 0, 0, 0)
 
     def send_system_time(self, now_us: int) -> None:
-        self.link.fast.send(fp.SYSTEM_TIME, int(time.time() * 1e6), (now_us // 1000) & _U32)
+        self.fast.send(fp.SYSTEM_TIME, int(time.time() * 1e6), (now_us // 1000) & _U32)
 
     def send_attitude(self, now_us: int) -> None:
         st = self.core.state
-        self.link.fast.send(fp.ATTITUDE, (now_us // 1000) & _U32, st.phi, st.theta, st.psi, st.p, st.q, st.r)
+        self.fast.send(fp.ATTITUDE, (now_us // 1000) & _U32, st.phi, st.theta, st.psi, st.p, st.q, st.r)
 
     def send_local_position(self, now_us: int) -> None:
         st = self.core.state
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
-        self.link.fast.send(fp.LOCAL_POSITION_NED, (now_us // 1000) & _U32, st.x, st.y, st.z, vn, ve, vd)
+        self.fast.send(fp.LOCAL_POSITION_NED, (now_us // 1000) & _U32, st.x, st.y, st.z, vn, ve, vd)
 
     def send_global_position(self, now_us: int) -> None:
-        st, link = self.core.state, self.link
-        lat, lon = geo.global_from_ned(st.x, st.y, link.home_lat_deg, link.home_lon_deg)
+        st = self.core.state
+        lat, lon = geo.global_from_ned(st.x, st.y, self.home_lat_deg, self.home_lon_deg)
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
         alt_mm = _i32(-st.z * 1000.0)     # home at the surface at AMSL 0: AMSL and relative altitude agree
-        link.fast.send(fp.GLOBAL_POSITION_INT, (now_us // 1000) & _U32, _i32(lat * 1e7), _i32(lon * 1e7),
+        self.fast.send(fp.GLOBAL_POSITION_INT, (now_us // 1000) & _U32, _i32(lat * 1e7), _i32(lon * 1e7),
                        alt_mm, alt_mm, _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
                        _u16(_deg360(st.psi) * 100.0) % 36000)
 
@@ -291,43 +332,41 @@ class Telemetry:
         st, out = self.core.state, self.core.out
         vn, ve, vd = ned_velocity(st.phi, st.theta, st.psi, st.u, st.v, st.w)
         throttle = 50.0 * (abs(out.command.item(0)) + abs(out.command.item(1)))   # mean horizontal command, %
-        self.link.fast.send(fp.VFR_HUD, st.u, math.hypot(vn, ve), _i16(_deg360(st.psi)) % 360, _u16(throttle),
+        self.fast.send(fp.VFR_HUD, st.u, math.hypot(vn, ve), _i16(_deg360(st.psi)) % 360, _u16(throttle),
                             -st.z, -vd)
 
     def send_nav_controller(self, now_us: int) -> None:
-        core, link = self.core, self.link
+        core = self.core
         st, sp = core.state, core.setpoint
         target_bearing = 0.0
-        seq = core.current_seq
-        if 0 <= seq < link.missions.store.count - 1:
-            it = link.missions.store.item(seq + 1)
+        it = self._waypoint(core.current_seq)
+        if it is not None:
             target_bearing = math.degrees(math.atan2(it.east_m - st.y, it.north_m - st.x))
-        link.fast.send(
+        self.fast.send(
             fp.NAV_CONTROLLER_OUTPUT, 0.0, math.degrees(sp.theta_r), _i16(math.degrees(sp.psi_r)), _i16(target_bearing),
             _u16(sp.dist_m), st.z - sp.z_r,    # alt_error = altitude target - altitude = z - z_r (depth error)
             sp.u_d - st.u, sp.xtrack_m)
 
     def send_servo_output(self, now_us: int) -> None:
         c = self.core.out.command
-        self.link.fast.send(fp.SERVO_OUTPUT_RAW, now_us & _U32, 0, pwm_from_command(c.item(0)),
+        self.fast.send(fp.SERVO_OUTPUT_RAW, now_us & _U32, 0, pwm_from_command(c.item(0)),
                             pwm_from_command(c.item(1)), pwm_from_command(c.item(2)), pwm_from_command(c.item(3)),
                             *_ZERO12)
 
     def send_actuator_output(self, now_us: int) -> None:
         t = self.core.out.thrust_n
         values = [t.item(0), t.item(1), t.item(2), t.item(3)] + _ZERO28
-        self.link.fast.send(fp.ACTUATOR_OUTPUT_STATUS, now_us, 0b1111, values)
+        self.fast.send(fp.ACTUATOR_OUTPUT_STATUS, now_us, 0b1111, values)
 
     def send_home_position(self, now_us: int) -> None:
-        link = self.link
-        link.mav.home_position_send(_i32(link.home_lat_deg * 1e7), _i32(link.home_lon_deg * 1e7), 0, 0.0, 0.0, 0.0,
+        self.ctx.mav.home_position_send(_i32(self.home_lat_deg * 1e7), _i32(self.home_lon_deg * 1e7), 0, 0.0, 0.0, 0.0,
                                     [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, now_us)
 
     def send_perf(self, now_us: int) -> None:
-        perf = self.link.perf
+        perf = self.perf
         if perf is None:
             return
         ms = (now_us // 1000) & _U32
         for name, attr in PERF_NAMES:
             v = getattr(perf, attr)
-            self.link.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(v))
+            self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(v))
