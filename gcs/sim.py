@@ -7,8 +7,9 @@ the mission over MAVLink with ``gcs.run.fly_mission`` while recording ``flight-<
 
 - Runs: ``pid`` and ``lqr`` (``--controller``), each in fresh processes; with the beta comparison (default on)
   also ``pid_beta0`` / ``lqr_beta0`` with ``ALLOC_BETA=0`` (eq. 27 switched off).
-- ``--no-mission``: bring the vehicle up with its ground-station link on UDP 14550 for QGroundControl,
-  MAVProxy or MAVSDK, and wait for Ctrl-C.
+- ``--no-mission``: bring the vehicle up for QGroundControl, MAVProxy or MAVSDK, and wait for Ctrl-C: its
+  ground-station links are UDP 14550 (the vehicle sends there, ``--gcs-port``) and a TCP server on 5760
+  (``--tcp-port``), as ``sim_vehicle.py`` gives, and each ``--out URL`` is one more link (routed to the others).
 - Children are stopped by PID on completion, failure, Ctrl-C and SIGTERM (SIGINT first so the autopilot
   zeroes its thrusters and prints its timing table, then SIGTERM, then SIGKILL); each child also gets
   PR_SET_PDEATHSIG so it ends if this process is killed outright. A child that dies is reported with its
@@ -42,6 +43,7 @@ __all__ = ["main", "Child", "Launcher", "DEFAULT_HOME", "build_parser", "vehicle
 
 PROG = "auv-sim"
 DEFAULT_HOME = Home(38.40, -9.30, 0.0)    # off Cascais, Portugal: open water, documented in docs/simulation.md
+LINK_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
 PARAMS_TO_LOG = ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_DEPTH_TOL", "WP_KU", "WP_KS",
                  "SK_RADIUS", "SK_HYST")
 
@@ -113,7 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog=PROG, description="Simulate the AUV (plant + autopilot) and fly a mission through the ground station")
     p.add_argument("--mission", metavar="FILE", help="mission file (.plan, .waypoints, .toml, .csv); default Table 1")
     p.add_argument("--controller", choices=["pid", "lqr", "both"], default="both")
-    p.add_argument("--out", metavar="DIR", help="output directory (default ./runs/<timestamp>)")
+    p.add_argument("--out", action="append", default=[], metavar="DIR|URL",
+                   help="output directory (default ./runs/<timestamp>); with --no-mission, a MAVLink connection "
+                        "string (udpout:/udpin:/tcpin:/tcp:HOST:PORT or a serial device) is one more ground-station "
+                        "link instead, as sim_vehicle.py's --out (repeatable)")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--realtime", action="store_true", help="plant and autopilot on the wall clock")
     pace.add_argument("--speedup", type=float, default=None, metavar="N",
@@ -129,7 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heading-deg", type=float, default=0.0, help="initial heading (default 0: north)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ", help="control rate (default: the autopilot's, 50)")
     p.add_argument("--no-mission", action="store_true", help="bring the vehicle up for an external ground station")
-    p.add_argument("--gcs-port", type=int, default=14550, help="UDP port of the external ground station (--no-mission)")
+    p.add_argument("--gcs-port", type=int, default=14550,
+                   help="UDP port of the external ground station (--no-mission; default 14550)")
+    p.add_argument("--tcp-port", type=int, default=5760,
+                   help="TCP port the vehicle listens on at 127.0.0.1 (--no-mission; default 5760, 0: none)")
     p.add_argument("--param-store", metavar="FILE",
                    help="with --no-mission: the autopilot keeps the parameters set over MAVLink in FILE")
     p.add_argument("--mission-store", metavar="FILE",
@@ -170,6 +178,9 @@ def _validate(a) -> None:
         a.speedup = 1.0 if a.no_mission else 0.0
     if not 1 <= a.gcs_port <= 65535:
         raise UsageError(f"--gcs-port: {a.gcs_port} is not a UDP port")
+    if not 0 <= a.tcp_port <= 65535:
+        raise UsageError(f"--tcp-port: {a.tcp_port} is not a TCP port (0: none)")
+    _split_out(a)
     for opt in ("param_store", "mission_store"):
         if getattr(a, opt) is not None and not a.no_mission:
             raise UsageError(f"--{opt.replace('_', '-')}: only with --no-mission (flown missions start from the "
@@ -183,6 +194,49 @@ def _validate(a) -> None:
         a.home_obj = DEFAULT_HOME
 
 
+def _is_link(text: str) -> bool:
+    """``--out`` names a MAVLink link (a connection string or a serial device), not an output directory."""
+    import os
+    import stat
+    if text.startswith(LINK_PREFIXES):
+        return True
+    try:
+        return stat.S_ISCHR(os.stat(text.partition(",")[0]).st_mode)
+    except OSError:
+        return False
+
+
+def _split_out(a) -> None:
+    """``--out``: at most one output directory (``a.out``) and any number of links (``a.out_links``)."""
+    from firmware_py.hal.urls import LinkOpenError, check_url
+    outs = a.out if isinstance(a.out, list) else ([] if a.out is None else [a.out])
+    links = [o for o in outs if _is_link(o)]
+    dirs = [o for o in outs if not _is_link(o)]
+    if len(dirs) > 1:
+        raise UsageError(f"--out: two output directories ({dirs[0]!r}, {dirs[1]!r})")
+    if links and not a.no_mission:
+        raise UsageError(f"--out {links[0]}: a link is only for --no-mission (a flown mission has its own "
+                         f"ground station)")
+    for url in links:
+        try:
+            check_url(url, "--out")
+        except LinkOpenError as e:
+            raise UsageError(str(e)) from None
+    a.out = dirs[0] if dirs else None
+    a.out_links = links
+
+
+def gcs_urls(a) -> list[str]:
+    """The autopilot's ground-station links for ``--no-mission``: UDP to --gcs-port, the TCP server, --out URLs."""
+    urls = [f"udpout:127.0.0.1:{a.gcs_port}"]
+    if a.tcp_port:
+        urls.append(f"tcpin:127.0.0.1:{a.tcp_port}")
+    for url in a.out_links:
+        if url not in urls:
+            urls.append(url)
+    return urls
+
+
 def _cpu(a) -> int | None:
     """The CPU for plant and autopilot: ``--cpu``, else the idlest allowed one right now (None: unpinned)."""
     if a.no_pin:
@@ -192,12 +246,15 @@ def _cpu(a) -> int | None:
     return idlest_cpu(0.1) if len(allowed_cpus()) >= 2 else None
 
 
-def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int | None) -> tuple[list, list]:
-    """The plant's and the autopilot's command lines for one run (``run`` None: ``--no-mission``)."""
+def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str | list[str], cpu: int | None) -> tuple[list, list]:
+    """The plant's and the autopilot's command lines for one run (``run`` None: ``--no-mission``); ``gcs_url``
+    one ground-station link or several."""
     py = sys.executable
     sitl = [py, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{sim_port}", "--heading-deg", repr(a.heading_deg)]
-    fw = [py, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{sim_port}", "--gcs", gcs_url,
-          "--home", f"{a.home_obj.lat_deg!r},{a.home_obj.lon_deg!r}"]
+    fw = [py, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{sim_port}"]
+    for url in ([gcs_url] if isinstance(gcs_url, str) else gcs_url):
+        fw += ["--gcs", url]
+    fw += ["--home", f"{a.home_obj.lat_deg!r},{a.home_obj.lon_deg!r}"]
     if a.realtime:
         sitl.append("--realtime")
         fw.append("--realtime")
@@ -221,7 +278,7 @@ def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str, cpu: int |
     return sitl, fw
 
 
-def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str) -> None:
+def _start_vehicle(launcher: Launcher, a, run: RunSpec | None, out: Path, gcs_url: str | list[str]) -> None:
     tag = run.name if run else "vehicle"
     cpu = _cpu(a)
     sitl, fw = vehicle_args(a, run, free_udp_port(), gcs_url, cpu)
@@ -318,14 +375,15 @@ def _conclusion_lines(c: dict) -> list[str]:
 def _no_mission(a) -> int:
     launcher = Launcher()
     out = a.out_dir
-    url = f"udpout:127.0.0.1:{a.gcs_port}"
+    urls = gcs_urls(a)
     try:
-        _start_vehicle(launcher, a, None, out, url)
+        _start_vehicle(launcher, a, None, out, urls)
         pace = "on the wall clock" if a.realtime else \
             ("lockstep as fast as possible" if a.speedup == 0 else f"lockstep at {a.speedup:g}x real time")
-        print(f"{PROG}: vehicle started ({pace}): home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station link "
-              f"sends to UDP 127.0.0.1:{a.gcs_port}")
-        print(f"  connect QGroundControl (UDP, port {a.gcs_port}) or: mavproxy.py --master=udpin:127.0.0.1:{a.gcs_port}")
+        print(f"{PROG}: vehicle started ({pace}): home {a.home_obj.lat_deg:.6f},{a.home_obj.lon_deg:.6f}; its ground-station links: "
+              f"{', '.join(urls)}")
+        tcp = f" or --master=tcp:127.0.0.1:{a.tcp_port}" if a.tcp_port else ""
+        print(f"  connect QGroundControl (UDP, port {a.gcs_port}) or: mavproxy.py --master=udpin:127.0.0.1:{a.gcs_port}{tcp}")
         print(f"  logs in {out}; Ctrl-C to stop")
         while True:
             why = launcher.check()

@@ -28,7 +28,8 @@ UDP_RCVBUF = 1 << 20            # bytes asked for the UDP receive buffer (room f
 UDP_PEER_TIMEOUT_S = 30.0       # udpin: a peer silent this long is forgotten (the last one is kept)
 UDP_MAX_PEERS = 8               # udpin: peers kept at once (the stalest makes room for a new one)
 TCP_MAX_CLIENTS = 4             # tcpin: clients at once; one more is refused (closed at once)
-TCP_TX_BUFFER = 256 * 1024      # bytes held back for a TCP peer that is not reading (then messages are dropped)
+TCP_TX_BUFFER = 64 * 1024       # bytes held back for a TCP peer that is not reading (then messages are dropped)
+TCP_SNDBUF = 64 * 1024          # the kernel's send buffer per TCP peer: telemetry seconds old is worth nothing
 TCP_RECONNECT_S = 1.0           # tcp: time between connection attempts
 SERIAL_TX_BUFFER = 64 * 1024    # bytes held back when a serial device is full (then whole messages are dropped)
 _READ = 4096
@@ -221,6 +222,7 @@ def _tcp_setup(sock: socket.socket) -> None:
     sock.setblocking(False)
     try:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, TCP_SNDBUF)
     except OSError:
         pass
 

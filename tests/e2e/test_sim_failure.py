@@ -66,7 +66,7 @@ def test_no_mission_leaves_the_vehicle_to_an_external_gcs(spawn, tmp_path, udp_p
     import gcs  # noqa: F401
     from gcs.client import VehicleClient
 
-    p = spawn([PYTHON, "-m", "gcs.sim", "--no-mission", "--gcs-port", str(udp_port), "--out", str(tmp_path / "run"),
+    p = spawn([PYTHON, "-m", "gcs.sim", "--no-mission", "--gcs-port", str(udp_port), "--tcp-port", "0", "--out", str(tmp_path / "run"),
                "--speedup", "1"], name="auv-sim")
     with VehicleClient(f"udpin:127.0.0.1:{udp_port}") as c:    # as QGroundControl would listen
         hb = c.wait_heartbeat(60)

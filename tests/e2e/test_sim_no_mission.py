@@ -19,7 +19,7 @@ def _pace(spawn, tmp_path, *extra: str, window_s: float = 3.0) -> float:
     port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
     try:
-        p = spawn([PYTHON, "-m", "gcs.sim", "--no-mission", "--gcs-port", str(port), "--out", str(tmp_path / "v"),
+        p = spawn([PYTHON, "-m", "gcs.sim", "--no-mission", "--gcs-port", str(port), "--tcp-port", "0", "--out", str(tmp_path / "v"),
                    *extra], name="auv-sim")
         first = conn.recv_match(type="SYSTEM_TIME", blocking=True, timeout=30)
         assert first is not None, p.output()[-2000:]

@@ -109,3 +109,26 @@ def test_the_stores_reach_the_autopilot_only_without_a_mission(tmp_path, capsys)
         assert sim.main([opt, str(tmp_path / "x.toml"), "--out", str(tmp_path / "run")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"auv-sim: error: {opt}: only with --no-mission")
+
+
+def test_no_mission_opens_udp_and_tcp_and_each_out_link():
+    a = _args("--no-mission", "--out", "somedir", "--out", "udpout:127.0.0.1:14551", "--out", "tcp:10.0.0.2:5762")
+    assert a.out == "somedir" and a.out_links == ["udpout:127.0.0.1:14551", "tcp:10.0.0.2:5762"]
+    assert sim.gcs_urls(a) == ["udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760", "udpout:127.0.0.1:14551",
+                               "tcp:10.0.0.2:5762"]
+    _sitl, fw = sim.vehicle_args(a, None, 40000, sim.gcs_urls(a), None)
+    assert [fw[i + 1] for i, x in enumerate(fw) if x == "--gcs"] == sim.gcs_urls(a)
+    a = _args("--no-mission", "--gcs-port", "14600", "--tcp-port", "0")
+    assert sim.gcs_urls(a) == ["udpout:127.0.0.1:14600"] and a.out is None
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--out", "udpout:127.0.0.1:14551"], "only for --no-mission"),
+    (["--no-mission", "--out", "a", "--out", "b"], "two output directories"),
+    (["--no-mission", "--out", "udpout:127.0.0.1:0"], "--out"),
+    (["--no-mission", "--tcp-port", "70000"], "--tcp-port"),
+])
+def test_bad_out_links_are_refused_before_anything_starts(argv, text, capsys):
+    assert sim.main(argv) == 2
+    err = capsys.readouterr().err
+    assert text in err and len(err.strip().splitlines()) == 1, err
