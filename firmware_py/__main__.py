@@ -56,6 +56,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"ground-station link, repeatable (each a MAVLink channel of its own, routed to the others): "
                         f"udpout:/udpin:HOST:PORT, tcpin:HOST:PORT (TCP server), tcp:HOST:PORT (TCP client) or a "
                         f"serial device /dev/ttyX[,BAUD] (default {DEFAULT_GCS_URL})")
+    p.add_argument("--gcs-trusted", action="append", default=[], metavar="URL",
+                   help="a ground-station link like --gcs, started as trusted (a cable, the local machine): it also "
+                        "takes unsigned frames and an unsigned SETUP_SIGNING (repeatable)")
+    key = p.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing key: a file of 32 raw bytes or 64 hex digits; signing is on from the "
+                          "start (default: the key store's, or none until a SETUP_SIGNING sets one)")
+    key.add_argument("--signing-passphrase", metavar="TEXT",
+                     help="the signing key as SHA-256 of TEXT (as MAVProxy's 'signing setup TEXT' makes it)")
+    p.add_argument("--signing-store", metavar="FILE",
+                   help="keep the signing key and clock in FILE (mode 0600) across restarts; a SETUP_SIGNING's key "
+                        "is written there (default: the key lives only as long as the process)")
     p.add_argument("--params", metavar="FILE", help="parameter file (TOML: [GROUP] KEY = value)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set one parameter (repeatable; applied after --params)")
@@ -150,7 +162,7 @@ class Firmware:
         mode = None if args.mode is None else _parse_mode(args.mode)
         assignments = _param_assignments(args.param)
         sim_url = DEFAULT_SIM_URL if args.sim is None else args.sim
-        gcs_urls = args.gcs or [DEFAULT_GCS_URL]
+        gcs_urls = (args.gcs or ([] if args.gcs_trusted else [DEFAULT_GCS_URL])) + list(args.gcs_trusted)
         try:
             check_url(sim_url, "--sim")
             for url in gcs_urls:
@@ -160,6 +172,24 @@ class Firmware:
         if len(set(gcs_urls)) != len(gcs_urls):
             dup = next(u for u in gcs_urls if gcs_urls.count(u) > 1)
             raise UsageError(f"--gcs {dup}: given twice")
+
+        from .link.signing import KeyStore, Signing, SigningError, key_from_file, key_from_passphrase
+        try:
+            key = None
+            if args.signing_key is not None:
+                key = key_from_file(args.signing_key)
+            elif args.signing_passphrase is not None:
+                key = key_from_passphrase(args.signing_passphrase)
+            if key is not None and not any(key):
+                raise SigningError("--signing-key: an all-zero key is no key (it turns signing off)")
+            if args.signing_store is not None:
+                self.signing = Signing.from_store(KeyStore(args.signing_store), key)
+                if key is not None and not self.signing.save():   # the key given wins, and is kept from now on
+                    raise SigningError(self.signing.store.last_error)
+            else:
+                self.signing = Signing(key)
+        except SigningError as e:
+            raise UsageError(str(e)) from None
 
         from .core import AutopilotCore
         from .gains import GainsError, load_gains
@@ -225,7 +255,8 @@ class Firmware:
             raise UsageError(str(e)) from None
         try:
             self.gcs = GcsLink(gcs_urls, core, params, self.health, self.perf, home[0], home[1], sysid=args.sysid,
-                               param_store=self.param_store, mission_file=args.mission_store)
+                               param_store=self.param_store, mission_file=args.mission_store, signing=self.signing,
+                               trusted=args.gcs_trusted)
         except (OSError, ValueError) as e:     # LinkError names the link already
             self.plant.close()
             text = str(e)
@@ -246,6 +277,7 @@ class Firmware:
         self._build_scheduler(rate)
         params.on_change(self._on_param)
         self.stop_reason = None
+        self._signing_due = 0.0
         self._t_boot = self.wall()
         self._wall0 = self._wall1 = self._t_boot
         self._usage0 = self._usage1 = 0.0
@@ -265,7 +297,8 @@ class Firmware:
             Task("failsafe", PLANT_CHECK_HZ, 300.0, self._supervise, wall=True),
             Task("perf", 1.0, 1000.0, self._report, wall=True),
         ) + ((Task("storage", 1.0, 20000.0, self._store, wall=True),)
-             if self.param_store.path is not None or self.gcs.mission_file is not None else ())
+             if self.param_store.path is not None or self.gcs.mission_file is not None
+             or self.signing.store is not None else ())
         self.clock = MonotonicClock(spin_s=self.params.get("LOOP_SPIN_US") * 1e-6,
                                     spin_max_s=self.params.get("LOOP_SPIN_MAX_US") * 1e-6, period_s=1.0 / rate)
         # task budgets are checked against the task's own CPU time: in lockstep the reply's sendto wakes the plant,
@@ -309,6 +342,13 @@ class Firmware:
             had = gcs.mission_error
             if not gcs.flush_mission() and not had:
                 self._notify(3, gcs.mission_error)
+        signing = self.signing
+        if signing.store is not None and self.wall() >= self._signing_due:     # the signing clock, every 30 s
+            from .link.signing import STORE_EVERY_S
+            self._signing_due = self.wall() + STORE_EVERY_S
+            had = gcs.signing_error
+            if not gcs.save_signing() and not had:          # the last good store stays; signing goes on
+                self._notify(3, f"{gcs.signing_error}: the last good store is kept, signing stays on")
 
     def _first_state(self) -> None:
         """The first plant state: vehicle-paced tasks start from its time (the plant may not start at 0), and
@@ -398,6 +438,8 @@ class Firmware:
             print(f"auv-firmware: error: {self.param_store.last_error}", file=sys.stderr)
         if not self.gcs.flush_mission():
             print(f"auv-firmware: error: {self.gcs.mission_error}", file=sys.stderr)
+        if not self.gcs.save_signing():
+            print(f"auv-firmware: error: {self.gcs.signing_error}", file=sys.stderr)
         try:
             self.gcs.statustext(5, f"firmware stopping ({self.stop_reason})")   # MAV_SEVERITY_NOTICE
         except OSError:
@@ -432,6 +474,7 @@ class Firmware:
             "gcs": {"tx_msgs": self.gcs.tx_msgs(), **self.gcs.stats.as_dict()},
             "gcs_links": [{"url": ch.url, "tx_msgs": ch.mav.total_packets_sent, "peers": ch.transport.peers(),
                            **ch.stats.as_dict()} for ch in self.gcs.channels],
+            "signing": self.signing.counters(),
             "stop_reason": self.stop_reason,
         })
         return d

@@ -142,6 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --no-mission: the autopilot keeps the parameters set over MAVLink in FILE")
     p.add_argument("--mission-store", metavar="FILE",
                    help="with --no-mission: the autopilot keeps the uploaded mission in FILE")
+    key = p.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", metavar="FILE",
+                     help="with --no-mission: the autopilot signs with this key (32 raw bytes or 64 hex digits)")
+    key.add_argument("--signing-passphrase", metavar="TEXT",
+                     help="with --no-mission: the autopilot's signing key is SHA-256 of TEXT (MAVProxy's passphrase)")
     p.add_argument("--cpu", type=int, default=None, metavar="N",
                    help="pin plant and autopilot to CPU N (default: the idlest CPU at launch, when there are 2 or more)")
     p.add_argument("--no-pin", action="store_true", help="do not pin the children to a CPU")
@@ -181,7 +186,7 @@ def _validate(a) -> None:
     if not 0 <= a.tcp_port <= 65535:
         raise UsageError(f"--tcp-port: {a.tcp_port} is not a TCP port (0: none)")
     _split_out(a)
-    for opt in ("param_store", "mission_store"):
+    for opt in ("param_store", "mission_store", "signing_key", "signing_passphrase"):
         if getattr(a, opt) is not None and not a.no_mission:
             raise UsageError(f"--{opt.replace('_', '-')}: only with --no-mission (flown missions start from the "
                              f"configuration, so their results are reproducible)")
@@ -275,6 +280,10 @@ def vehicle_args(a, run: RunSpec | None, sim_port: int, gcs_url: str | list[str]
             fw += ["--param-store", a.param_store]
         if a.mission_store is not None:
             fw += ["--mission-store", a.mission_store]
+        if a.signing_key is not None:
+            fw += ["--signing-key", a.signing_key]
+        if a.signing_passphrase is not None:
+            fw += ["--signing-passphrase", a.signing_passphrase]
     return sitl, fw
 
 

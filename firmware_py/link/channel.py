@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.link import fastpack as fp
 from firmware_py.link.context import LinkContext, LinkStats, VehicleTime
+from firmware_py.link.signing import DISCOVERY, SIGNED
 from firmware_py.link.transport import TransportError, open_transport
 
 __all__ = ["Channel", "TransportError", "MAX_LOSS_SOURCES"]
@@ -43,15 +44,20 @@ class Channel:
     """One link: ``receive(handle, max_msgs, end)``, ``write(buf)``, ``ctx`` for the handlers."""
 
     def __init__(self, index: int, url: str, sysid: int, compid: int, statustext: Callable[[int, str], None],
-                 vtime: VehicleTime, bad_counter: Callable[[], None]):
+                 vtime: VehicleTime, bad_counter: Callable[[], None], signing=None, trusted: bool = False):
         self.index = index
         self.url = url
+        self.signing = signing                    # the vehicle's Signing (signing.py), or None: never signs
+        self.trusted = trusted                    # --gcs-trusted: unsigned frames are taken too
         self.stats = LinkStats()
         self.transport = open_transport(url, _make_parser, self.stats, sysid, compid)   # TransportError
         self.datagram = self.transport.datagram
         self.mav = mavlink.MAVLink(self, srcSystem=sysid, srcComponent=compid)
         self.fast = fp.FastSender(self)           # the periodic streams: same seq and ids as mav
         self.ctx = LinkContext(index, url, sysid, compid, self.mav, self.fast, self.stats, statustext, vtime)
+        self.ctx.trusted = trusted
+        if signing is not None:
+            signing.arm_sender(self.mav, index)
         self._bad = bad_counter                   # Health.gcs_bad, for the whole vehicle
         self._draining = None                     # the parser that may hold more messages
         self._seq: dict[tuple[int, int], int] = {}
@@ -122,6 +128,18 @@ class Channel:
                 stats.rx_bad += 1
                 self._bad()
                 continue
+            signing = self.signing
+            if signing is not None and signing.key is not None:
+                verdict = signing.check(m.get_msgbuf(), self.index, self.trusted)
+                if verdict < 0:
+                    continue                     # refused: only its rejection counter changed
+                self.transport.learn()
+                if verdict == DISCOVERY:         # an unsigned HEARTBEAT: a peer to answer, nothing else
+                    continue
+                self.ctx.signed = verdict == SIGNED
+            else:
+                self.transport.learn()
+                self.ctx.signed = False
             stats.rx_msgs += 1
             self._count_seq(m)
             handle(self, m)

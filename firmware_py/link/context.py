@@ -13,6 +13,7 @@ reaches into another handler.
 - ``ctx.now_us``: vehicle time (simulation time in lockstep), us; ``ctx.sysid``, ``ctx.compid``: our ids
 - ``ctx.for_us(target_system, target_component)``: addressed to this vehicle (0 = broadcast)
 - ``ctx.stats``: the channel's counters (``LinkStats``); ``ctx.streams``: the channel's telemetry (its rates)
+- ``ctx.signed``: the message being handled was signed with the vehicle's key; ``ctx.trusted``: a trusted link
 """
 from __future__ import annotations
 
@@ -57,7 +58,8 @@ class VehicleTime:
 
 class LinkContext:
     """The narrow view of one channel given to the handlers (see the module docstring)."""
-    __slots__ = ("chan", "name", "sysid", "compid", "mav", "fast", "stats", "streams", "statustext", "_time")
+    __slots__ = ("chan", "name", "sysid", "compid", "mav", "fast", "stats", "streams", "statustext", "signed",
+                 "trusted", "_time")
 
     def __init__(self, chan: int, name: str, sysid: int, compid: int, mav, fast, stats: LinkStats,
                  statustext: Callable[[int, str], None], time: VehicleTime):
@@ -70,6 +72,8 @@ class LinkContext:
         self.stats = stats
         self.streams = None               # the channel's Telemetry, set once it is built
         self.statustext = statustext
+        self.signed = False               # the message being handled passed the signature check (signing.py)
+        self.trusted = False              # the link was started trusted (--gcs-trusted): unsigned frames taken
         self._time = time
 
     @property

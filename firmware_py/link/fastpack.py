@@ -6,11 +6,13 @@
 - the per-class work (wire order, array flattening, struct, CRC extra) is done once, at first use
 
 pymavlink builds a message object, a header object and several byte strings per message (about 30-60 us); this
-path packs one struct for the payload and one for the header (about 5-10 us). No signing (the link never signs).
+path packs one struct for the payload and one for the header (about 5-10 us). When the link signs
+(``mav.signing.sign_outgoing``), the frame is signed as pymavlink signs it, on the same timestamp counter.
 """
 from __future__ import annotations
 
 import struct
+from hashlib import sha256 as _sha256
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -23,6 +25,7 @@ __all__ = ["FastSender", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"
            "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS", "NAMED_VALUE_FLOAT", "SYS_STATUS", "SYSTEM_TIME", "HEARTBEAT"]
 
 _HEADER = struct.Struct("<BBBBBBBHB")
+_SIGN_HEAD = struct.Struct("<BQ")          # link id, timestamp (the first 6 of its 8 bytes are sent)
 _CRC = struct.Struct("<H")
 
 
@@ -71,12 +74,20 @@ class FastSender:
             plen -= 1
         mav = self.mav
         mid = lay.msg_id
-        head = _HEADER.pack(253, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, mid & 0xFFFF, mid >> 16)
+        signing = mav.signing
+        signed = signing.sign_outgoing
+        head = _HEADER.pack(253, plen, 1 if signed else 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                            mid & 0xFFFF, mid >> 16)
         body = head + payload[:plen]
         crc = self._crc(body[1:] + lay.crc_extra, 0xFFFF)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
-        return body + _CRC.pack(crc)
+        if not signed:
+            return body + _CRC.pack(crc)
+        # MAVLink 2 signing, as pymavlink's sign_packet: link id, 48-bit timestamp, 48-bit SHA-256 signature
+        frame = body + _CRC.pack(crc) + _SIGN_HEAD.pack(signing.link_id, signing.timestamp)[:7]
+        signing.timestamp += 1
+        return frame + _sha256(signing.secret_key + frame).digest()[:6]
 
     def send(self, cls, *fields) -> None:
         buf = self.pack(cls, *fields)

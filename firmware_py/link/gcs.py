@@ -47,6 +47,7 @@ from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.pilot import PILOT_PARAMS, PilotHandler
 from firmware_py.link.routing import Routes, target_of
+from firmware_py.link.signing import Signing
 from firmware_py.link.telemetry import CAPABILITIES, Telemetry
 from firmware_py.link.transport import SERIAL_TX_BUFFER  # noqa: F401  (documented here before)
 from firmware_py.mission.mission_file import MissionFileError, load_mission, save_mission
@@ -72,6 +73,9 @@ LINK_PARAMS: tuple[ParamDef, ...] = (
              "Deepest waypoint accepted; the vehicle is rated to 3000 m"),
     ParamDef("MIS_MAX_DIST", 5000.0, "m", 1.0, 100000.0,
              "Farthest horizontal distance of a waypoint from home"),
+    ParamDef("SYSID_MYGCS", 255.0, "", 1.0, 255.0,
+             "The own ground station's system id (ArduSub's): only it pilots (MANUAL_CONTROL), sets GUIDED targets "
+             "and keeps the ground-station failsafe quiet; other commands are open to any ground station", True),
     ParamDef("GCS_ARDUPILOT", 1.0, "", 0.0, 1.0,
              "HEARTBEAT autopilot: 1 MAV_AUTOPILOT_ARDUPILOTMEGA (ground stations show ArduSub mode names; home "
              "is mission item 0), 0 MAV_AUTOPILOT_GENERIC (the waypoints are items 0..N-1)", True),
@@ -121,11 +125,17 @@ class GcsLink:
         write are refused).
     mission_file : str or None
         Keep the mission in this file across restarts (``load_stored_mission``, ``flush_mission``); None: not kept.
+    signing : Signing or None
+        MAVLink 2 signing (``signing.py``): with a key, every link signs what it sends and takes only well-signed
+        frames; SETUP_SIGNING sets or changes the key. None: no signing at all (SETUP_SIGNING refused).
+    trusted : collection of str
+        The connection strings of links started as trusted (``--gcs-trusted``: a cable, the local machine): they
+        also take unsigned frames, and an unsigned SETUP_SIGNING.
     """
 
     def __init__(self, url: str | Sequence[str], core, params: ParamTable, health, perf, home_lat_deg: float,
                  home_lon_deg: float, sysid: int = 1, param_store: ParamStore | None = None,
-                 mission_file: str | None = None):
+                 mission_file: str | None = None, signing: Signing | None = None, trusted=()):
         if not 1 <= int(sysid) <= 255:
             raise LinkError(f"--gcs: system id {sysid} outside 1..255")
         urls = [url] if isinstance(url, str) else list(url)
@@ -163,6 +173,9 @@ class GcsLink:
         self.channels: list[Channel] = []
         self.links: list[LinkContext] = []        # every channel's context, in --gcs order
         self.routes = Routes()
+        self.signing = signing
+        self.trusted = frozenset(trusted)
+        self.signing_error = ""                   # the last key-store write error
         for i, u in enumerate(urls):
             self._open(i, u)
         say = self.statustext
@@ -177,12 +190,12 @@ class GcsLink:
             poll_events=mp.poll_events, send_current=mp.send_current, reposition=self._reposition,
             announce_params=pp.send_all)
         self.guided = GuidedHandler(core, home_lat_deg, home_lon_deg, decode_point=mp.decode_point,
-                                    set_mode=cmd.set_mode, statustext=say)
-        self.pilot = PilotHandler(core, params, self.sysid, statustext=say)
+                                    set_mode=cmd.set_mode, statustext=say, my_gcs=self._my_gcs)
+        self.pilot = PilotHandler(core, params, self.sysid, statustext=say, my_gcs=self._my_gcs)
         for ch in self.channels:               # each link's own streams
             ch.ctx.streams = ch.telemetry = Telemetry(
                 ch.ctx, core, health, perf, home_lat_deg, home_lon_deg, ardupilot=ardupilot,
-                send_current=mp.send_current, waypoint=mp.waypoint, packet_loss=ch.packet_loss)
+                send_current=mp.send_current, waypoint=mp.waypoint, packet_loss=ch.packet_loss, signing=signing)
         params.on_change(self._on_param)
         self._dispatch = {
             "HEARTBEAT": self._on_heartbeat,
@@ -197,6 +210,7 @@ class GcsLink:
             "SET_POSITION_TARGET_LOCAL_NED": self.guided.handle_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self.guided.handle_global,
             "MANUAL_CONTROL": self.pilot.handle,
+            "SETUP_SIGNING": self._on_setup_signing,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
         self._handle_fn = self._handle
@@ -207,7 +221,8 @@ class GcsLink:
             self.close()
             raise LinkError("--gcs: empty connection string")
         try:
-            ch = Channel(index, url, self.sysid, self.compid, self.statustext, self.time, self._count_bad)
+            ch = Channel(index, url, self.sysid, self.compid, self.statustext, self.time, self._count_bad,
+                         signing=self.signing, trusted=url in self.trusted)
         except TransportError as e:
             self.close()
             raise LinkError(f"--gcs {url}: {e}") from None
@@ -284,6 +299,13 @@ class GcsLink:
         t = self.time
         t.us = vehicle_time_us
         t.wall_s = wall_s
+        signing = self.signing
+        if signing is not None and signing.key is not None:
+            for ch in self.channels:             # the outgoing timestamps follow the clock, never back
+                signing.tick_sender(ch.mav)
+            text = signing.rejection_text(wall_s)
+            if text is not None:
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, text)    # signed: a keyed station can trust it
         for ch in self.channels:
             if ch.pending():
                 ch.receive(self._handle_fn, MAX_RX_PER_UPDATE, time.perf_counter() + RX_BUDGET_S)
@@ -332,6 +354,8 @@ class GcsLink:
             if tc == 0:                              # every component of this system: ours, and any elsewhere
                 self._forward(ch, m, routes.links_of(ts, 0, ch.index))
             return False
+        if m.get_msgId() == mavlink.MAVLINK_MSG_ID_SETUP_SIGNING:
+            return ts not in (0, self.sysid)         # a key never leaves the link it came on
         if ts == 0:                                  # broadcast: every other link, and ours too
             self._forward(ch, m, routes.all_but(ch.index, len(self.channels)))
             return False
@@ -370,10 +394,62 @@ class GcsLink:
         return self.guided.reposition(ctx, p, m)
 
     # --- messages in --------------------------------------------------------------------------------------
+    def _my_gcs(self) -> int:
+        return int(self.params.get("SYSID_MYGCS"))
+
     def _on_heartbeat(self, ctx, m, wall_s: float) -> None:
-        if m.type == mavlink.MAV_TYPE_GCS:
+        # the failsafe watches the own ground station only (SYSID_MYGCS); with signing on, only a signed
+        # HEARTBEAT gets here (an unsigned one is discovery at most: signing.py)
+        if m.type == mavlink.MAV_TYPE_GCS and m.get_srcSystem() == self._my_gcs():
             self._gcs_seen = True
             self._gcs_last_s = wall_s
+
+    def _on_setup_signing(self, ctx, m, wall_s: float) -> None:
+        """SETUP_SIGNING: set, change or (all-zero key, timestamp 0) disable the key. Refused while armed; with
+        a key active only a correctly signed one, or an unsigned one on a trusted link; with none, the first
+        key is taken over any link (as on ArduPilot; ``--signing-key`` closes that window). Never forwarded,
+        never logged; the key is kept in the store (``--signing-store``) before it is used."""
+        if not ctx.for_us(m.target_system, m.target_component):
+            return
+        signing = self.signing
+        say = ctx.statustext
+        if signing is None:
+            say(mavlink.MAV_SEVERITY_WARNING, "Signing setup refused: signing not available on this vehicle")
+            return
+        if self.core.armed:
+            say(mavlink.MAV_SEVERITY_WARNING, "Signing setup refused: disarm first")
+            return
+        if signing.key is not None and not (ctx.signed or ctx.trusted):
+            say(mavlink.MAV_SEVERITY_WARNING, "Signing setup refused: sign it with the current key (or use a "
+                                              "trusted link)")
+            return
+        key = bytes(m.secret_key)
+        off = not any(key)
+        old_key = signing.key
+        signing.set(None if off else key, 0 if off else m.initial_timestamp)
+        if not signing.save():
+            err = signing.store.last_error
+            signing.set(old_key)                 # fail closed: the stored key stays the one in use
+            self.signing_error = err
+            say(mavlink.MAV_SEVERITY_ERROR, f"Signing setup failed: {err}; the key is unchanged")
+            return
+        for ch in self.channels:
+            signing.arm_sender(ch.mav, ch.index)
+        say(mavlink.MAV_SEVERITY_NOTICE, "Signing off" if signing.key is None else "Signing on: new key")
+
+    def save_signing(self) -> bool:
+        """Store the key and the signing clock (the process does it every 30 s and at shutdown); False when the
+        write failed (``signing_error`` says why; the last good store stays, signing goes on)."""
+        signing = self.signing
+        if signing is None or signing.store is None:
+            return True
+        for ch in self.channels:
+            signing.tick_sender(ch.mav)
+        if signing.save():
+            self.signing_error = ""
+            return True
+        self.signing_error = signing.store.last_error
+        return False
 
     def _on_timesync(self, ctx, m, wall_s: float) -> None:
         if m.tc1 == 0:            # a request: answer with our clock (vehicle time, ns) and the sender's stamp

@@ -62,13 +62,16 @@ class GuidedHandler:
 
     def __init__(self, core, home_lat_deg: float, home_lon_deg: float, *,
                  decode_point: Callable[[int, float, float, float, bool], tuple[float, float, float]],
-                 set_mode: Callable[[int, str], int], statustext: Callable[[int, str], None]):
+                 set_mode: Callable[[int, str], int], statustext: Callable[[int, str], None],
+                 my_gcs: Callable[[], int] = lambda: 255):
         self.core = core
         self.home_lat_deg = float(home_lat_deg)
         self.home_lon_deg = float(home_lon_deg)
         self._decode = decode_point
         self._set_mode = set_mode
         self._statustext = statustext
+        self._my_gcs = my_gcs
+        self.not_my_gcs = 0            # targets from a system other than SYSID_MYGCS: ignored
         self.accepted = 0
         self.refused = 0
         self.ignored = 0
@@ -115,7 +118,11 @@ class GuidedHandler:
         """MISSION_ITEM(_INT) with current = 2: go there in GUIDED; MISSION_ACK ACCEPTED, or ERROR with a reason."""
         sysid, compid = m.get_srcSystem(), m.get_srcComponent()
         result = mavlink.MAV_MISSION_ACCEPTED
-        if self.core.mode != Mode.GUIDED:
+        if sysid != self._my_gcs():
+            result = mavlink.MAV_MISSION_DENIED
+            self.not_my_gcs += 1
+            self._say(wall_s, f"Guided goto refused: system {sysid} is not SYSID_MYGCS {self._my_gcs()}")
+        elif self.core.mode != Mode.GUIDED:
             result = mavlink.MAV_MISSION_ERROR
             self._say(wall_s, "Guided goto refused: not in GUIDED", force=True)
             self.ignored += 1
@@ -175,6 +182,9 @@ class GuidedHandler:
         """A SET_POSITION_TARGET_* for us, in GUIDED, with a position in it (else counted, said, dropped)."""
         if not ctx.for_us(m.target_system, m.target_component):
             ctx.stats.rx_unexpected += 1
+            return False
+        if m.get_srcSystem() != self._my_gcs():
+            self.not_my_gcs += 1                       # only the own ground station steers (SYSID_MYGCS)
             return False
         if self.core.mode != Mode.GUIDED:
             self.ignored += 1

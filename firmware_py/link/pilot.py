@@ -9,7 +9,9 @@
   moves the held depth at up to PILOT_CLIMB. The other modes ignore the sticks.
 - Pilot loss: no MANUAL_CONTROL for PILOT_TIMEOUT (wall) seconds sets the sticks to neutral (ArduSub's
   FS_PILOT_INPUT, "neutral"), said once in a STATUSTEXT; the next MANUAL_CONTROL takes over again.
-- Only the ground station the vehicle follows is a pilot: MANUAL_CONTROL must name this vehicle as target.
+- Only the ground station the vehicle follows is a pilot: MANUAL_CONTROL must name this vehicle as target and
+  come from system SYSID_MYGCS (ArduSub's parameter, default 255); from any other system it is ignored and
+  counted (``ignored_other``).
 """
 from __future__ import annotations
 
@@ -53,12 +55,15 @@ class PilotHandler:
         pilot.update(wall_s)               # every link update: the pilot-loss timeout
     """
 
-    def __init__(self, core, params, sysid: int, *, statustext: Callable[[int, str], None]):
+    def __init__(self, core, params, sysid: int, *, statustext: Callable[[int, str], None],
+                 my_gcs: Callable[[], int]):
         self.core = core
         self.params = params
         self.sysid = sysid
         self._say = statustext
+        self._my_gcs = my_gcs
         self.received = 0
+        self.ignored_other = 0            # MANUAL_CONTROL from a system other than SYSID_MYGCS
         self.timeouts = 0
         self._last_s = -math.inf
         self._live = False
@@ -81,6 +86,9 @@ class PilotHandler:
     def handle(self, ctx: "LinkContext", m, wall_s: float) -> None:
         if m.target not in (0, self.sysid):
             ctx.stats.rx_unexpected += 1
+            return
+        if m.get_srcSystem() != self._my_gcs():
+            self.ignored_other += 1
             return
         pi = self.core.pilot
         pi.surge = _axis(m.x, -1000.0, 1000.0, 0.0, 1000.0)

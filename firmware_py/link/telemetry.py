@@ -73,6 +73,12 @@ PERF_NAMES: tuple[tuple[str, str], ...] = (
     ("SPIN_LEAD", "spin_lead_us"),   # the wall-clock loop's spin lead (clock.SpinLead), us; 0 in lockstep
 )
 
+# NAMED_VALUE_FLOAT names of the signing rejection counters (since start, per reason), sent while signing is on
+SIGNING_NAMES: tuple[tuple[str, str], ...] = (
+    ("SIG_BADSIG", "bad_signature"), ("SIG_REPLAY", "replay"), ("SIG_OLD", "old_stream"),
+    ("SIG_UNSIGN", "unsigned"), ("SIG_MAV1", "mavlink1"),
+)
+
 _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
             | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
             | mavlink.MAV_SYS_STATUS_AHRS)
@@ -174,7 +180,7 @@ class Telemetry:
 
     def __init__(self, ctx: "LinkContext", core, health, perf, home_lat_deg: float, home_lon_deg: float, *,
                  ardupilot: Callable[[], bool], send_current: Callable[["LinkContext", int], None],
-                 waypoint: Callable[[int], object], packet_loss: Callable[[], float]):
+                 waypoint: Callable[[int], object], packet_loss: Callable[[], float], signing=None):
         self.ctx = ctx
         self.core = core
         self.health = health
@@ -184,6 +190,7 @@ class Telemetry:
         self._ardupilot = ardupilot
         self._waypoint = waypoint
         self._packet_loss = packet_loss
+        self._signing = signing           # its rejection counters go out with the perf values while it is on
         self.fast = ctx.fast
         builders = {
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.send_heartbeat,
@@ -370,3 +377,7 @@ class Telemetry:
         for name, attr in PERF_NAMES:
             v = getattr(perf, attr)
             self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(v))
+        sg = self._signing
+        if sg is not None and sg.key is not None:
+            for name, reason in SIGNING_NAMES:
+                self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(sg.rejected[reason]))

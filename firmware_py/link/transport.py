@@ -82,6 +82,9 @@ class _Transport:
     def peers(self) -> int:
         return 1
 
+    def learn(self) -> None:
+        """The chunk last read held a message that passed every check: its sender is a peer (``udpin``)."""
+
     def _error(self, what: str, e: OSError) -> None:
         self.stats.tx_errors += 1
         self.stats.last_error = f"{what}: {e.strerror or e}"
@@ -125,13 +128,14 @@ class UdpOut(_Udp):
         self._poller.register(self.sock.fileno(), select.POLLIN)
 
     def recv_chunk(self):
-        try:
-            data = self.sock.recv(65535)
-        except (BlockingIOError, InterruptedError):
-            return None
-        except OSError:           # ECONNREFUSED from an earlier datagram nobody took: nothing to read
-            return None
-        return data, self.parser
+        for _ in range(2):
+            try:
+                return self.sock.recv(65535), self.parser
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:       # ECONNREFUSED for an earlier datagram nobody took: the error is spent, read again
+                continue
+        return None
 
     def write(self, buf) -> None:
         try:
@@ -156,7 +160,8 @@ class UdpIn(_Udp):
             self.sock.close()
             raise TransportError(f"cannot listen: {e.strerror or e}") from None
         self._poller.register(self.sock.fileno(), select.POLLIN)
-        self.peer_seen: dict[tuple, float] = {}      # address -> monotonic time of its last datagram
+        self.peer_seen: dict[tuple, float] = {}      # address -> monotonic time of its last good message
+        self._last_addr = None
         self._addrs: tuple = ()
         self._next_expiry = 0.0
 
@@ -164,12 +169,21 @@ class UdpIn(_Udp):
         return len(self._addrs)
 
     def recv_chunk(self):
-        try:
-            data, addr = self.sock.recvfrom(65535)
-        except (BlockingIOError, InterruptedError):
+        for _ in range(2):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+                break
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:       # ECONNREFUSED for an earlier datagram to a peer gone: read again
+                continue
+        else:
             return None
-        except OSError:
-            return None
+        self._last_addr = addr          # a peer only once a message from it passed every check (``learn``)
+        return data, self.parser
+
+    def learn(self) -> None:
+        addr = self._last_addr
         now = time.monotonic()
         seen = self.peer_seen
         if addr not in seen:
@@ -181,7 +195,6 @@ class UdpIn(_Udp):
             seen[addr] = now
         if now >= self._next_expiry:
             self._expire(now)
-        return data, self.parser
 
     def _expire(self, now: float) -> None:
         self._next_expiry = now + 1.0

@@ -34,7 +34,7 @@ class LinkBench:
     """``bench.step()`` advances both clocks and runs one ``link.update``; ``bench.expect(type)`` pumps until the
     ground station receives a message of that type."""
 
-    def __init__(self, dt_us: int = 20_000, sysid: int = 1, url: str | None = None):
+    def __init__(self, dt_us: int = 20_000, sysid: int = 1, url: str | None = None, **link_kw):
         gains = load_gains()
         self.params = build_default_table(gains)
         self.core = AutopilotCore(self.params, gains)
@@ -45,8 +45,10 @@ class LinkBench:
         self.port = free_udp_port()
         self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=GCS_SYSID,
                                               source_component=GCS_COMPID, dialect="common")
-        self.link = GcsLink(url or f"udpout:127.0.0.1:{self.port}", self.core, self.params, self.health, self.perf,
-                            *HOME, sysid=sysid)
+        url = (url or "udpout:127.0.0.1:{port}").format(port=self.port)     # "{port}": the station's port
+        if "trusted" in link_kw:
+            link_kw["trusted"] = [u.format(port=self.port) for u in link_kw["trusted"]]
+        self.link = GcsLink(url, self.core, self.params, self.health, self.perf, *HOME, sysid=sysid, **link_kw)
         self.sysid = sysid
         self.dt_us = dt_us
         self.t_us = 0

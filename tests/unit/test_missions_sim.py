@@ -132,3 +132,13 @@ def test_bad_out_links_are_refused_before_anything_starts(argv, text, capsys):
     assert sim.main(argv) == 2
     err = capsys.readouterr().err
     assert text in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_no_mission_passes_the_signing_options_on():
+    a = _args("--no-mission", "--signing-passphrase", "seatrial")
+    _sitl, fw = sim.vehicle_args(a, None, 40000, sim.gcs_urls(a), None)
+    assert _opt(fw, "--signing-passphrase") == "seatrial" and "--signing-key" not in fw
+    a = _args("--no-mission", "--signing-key", "/some/key")
+    _sitl, fw = sim.vehicle_args(a, None, 40000, sim.gcs_urls(a), None)
+    assert _opt(fw, "--signing-key") == "/some/key"
+    assert sim.main(["--signing-passphrase", "x"]) == 2          # a flown mission: not with signing options
