@@ -6,6 +6,7 @@
       param list | get NAME | set NAME VALUE | save FILE | load FILE | store | reset
       run FILE [--local] [--station-keep S] [--timeout S] [--disarm]
       log --out FILE.tlog [--csv FILE] [--duration S]
+      signing setup [--current-key FILE | --current-passphrase TEXT] | signing disable
       plot FILE.tlog [FILE.tlog ...] --out fig.png [--labels A,B]
 
 Exit codes: 0 success; 1 the vehicle or the link failed (no heartbeat, refused, timeout, failed run);
@@ -40,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="wait for the vehicle's heartbeat (s)")
     p.add_argument("--tlog", metavar="FILE", help="record every MAVLink frame of this session as a .tlog")
     p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
+    key = p.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign everything, refuse unsigned "
+                          "vehicle traffic")
+    key.add_argument("--signing-passphrase", metavar="TEXT",
+                     help="the signing key as SHA-256 of TEXT (as MAVProxy's and QGroundControl's passphrase)")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
     s = sub.add_parser("upload", help="upload a mission file (.plan, .waypoints, .toml, .csv)")
     s.add_argument("file")
@@ -76,6 +83,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S s (wall clock)")
     s.add_argument("--flush-s", type=float, default=0.2, metavar="S",
                    help="write the buffered log to disk every S s (default 0.2; always on exit and on signals)")
+    s = sub.add_parser("signing", help="setup: give the vehicle the key of --signing-key/--signing-passphrase "
+                       "(SETUP_SIGNING; we sign once the vehicle answers signed with it); disable: turn signing off")
+    s.add_argument("action", choices=["setup", "disable"])
+    cur = s.add_mutually_exclusive_group()
+    cur.add_argument("--current-key", dest="current_key_file", metavar="FILE",
+                     help="setup: the key the vehicle signs with now, to change it (default: the vehicle has none, "
+                          "or the link is trusted)")
+    cur.add_argument("--current-passphrase", metavar="TEXT", help="setup: the vehicle's current passphrase")
     s = sub.add_parser("plot", help="Fig. 7 from one or more .tlog files")
     s.add_argument("tlogs", nargs="+")
     s.add_argument("--out", required=True, metavar="FIG.png")
@@ -88,6 +103,23 @@ def build_parser() -> argparse.ArgumentParser:
 def _validate(a) -> None:
     """Everything that can be checked before touching the link."""
     non_negative("--timeout", a.timeout)
+    from firmware_py.link.signing import SigningError, key_from_file, key_from_passphrase
+    try:
+        a.key = (key_from_file(a.signing_key) if a.signing_key else
+                 key_from_passphrase(a.signing_passphrase) if a.signing_passphrase is not None else None)
+        a.current_key = None
+        if a.cmd == "signing":
+            if a.key is None:
+                raise UsageError(f"signing {a.action}: give the key with --signing-key FILE or "
+                                 f"--signing-passphrase TEXT")
+            if a.action == "setup" and not any(a.key):
+                raise UsageError("signing setup: an all-zero key turns signing off (use 'signing disable')")
+            if a.current_key_file:
+                a.current_key = key_from_file(a.current_key_file)
+            elif a.current_passphrase is not None:
+                a.current_key = key_from_passphrase(a.current_passphrase)
+    except SigningError as e:
+        raise UsageError(str(e)) from None
     if a.cmd in ("upload", "run"):
         a.mission = load_mission(a.file)                      # MissionFileError: one line, nothing sent
     if a.cmd == "run":
@@ -224,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
             except OSError as e:
                 print(f"{PROG}: error: cannot write log: {e.strerror or e}", file=sys.stderr)
                 return 2
-        client = VehicleClient(a.connect, sysid=a.sysid, recorder=rec,
+        # signing setup starts with the vehicle's current key (or none); it switches once the vehicle answers
+        first_key = a.current_key if a.cmd == "signing" and a.action == "setup" else a.key
+        client = VehicleClient(a.connect, sysid=a.sysid, recorder=rec, signing_key=first_key,
                                on_statustext=lambda sev, text: print(f"vehicle: {text}", file=sys.stderr)
                                if sev <= 4 else None)
         client.wait_heartbeat(a.timeout)
@@ -311,7 +345,44 @@ def _dispatch(a, c: VehicleClient) -> int:
         return 0 if res.ok else 1
     if a.cmd == "log":
         return _log(a, c)
+    if a.cmd == "signing":
+        return _signing(a, c)
     raise AssertionError(a.cmd)
+
+
+def _signing(a, c: VehicleClient) -> int:
+    """SETUP_SIGNING, then wait for the vehicle to answer signed with the new key (setup) or unsigned (disable);
+    only then does this station switch. A time-out leaves both sides as they were."""
+    from firmware_py.link.signing import SIGNED, Signing
+    setup = a.action == "setup"
+    new_key = a.key if setup else bytes(32)
+    probe = Signing(a.key) if setup else None
+    texts = c.statustext_count
+    end = time.monotonic() + max(a.timeout, 1.0)
+    next_send = 0.0
+    while time.monotonic() < end:
+        if time.monotonic() >= next_send:              # repeated once a second: SETUP_SIGNING has no ACK
+            next_send = time.monotonic() + 1.0
+            ts = c.signing_clock() if setup else 0
+            c.conn.mav.setup_signing_send(c.target_system, c.target_component, list(new_key), ts)
+        m = c.conn.recv_match(blocking=True, timeout=0.2)
+        if m is None or m.get_type() == "BAD_DATA" or m.get_srcSystem() != c.target_system:
+            continue
+        buf = m.get_msgbuf()
+        if setup and probe.check(buf, 0) == SIGNED:   # the vehicle signs with the new key: switch
+            c.enable_signing(a.key)
+            print("signing on: the vehicle signs with the new key")
+            return 0
+        if not setup and not buf[2] & 1:               # the vehicle sends unsigned: switch off
+            c.disable_signing()
+            print("signing off")
+            return 0
+        if c.verifier is None or c.verifier.check(buf, 0) == SIGNED:
+            c._on_message(m)                           # what the vehicle says (a refusal's reason) is kept
+    why = c.statustext_since(texts, 0.0) if c.statustext_count > texts else ""
+    raise LinkError(f"signing {a.action}: the vehicle did not answer {'signed with the new key' if setup else 'unsigned'}"
+                    f" within {max(a.timeout, 1.0):g} s; nothing changed" + (f" ({why})" if why else
+                    " (armed? signing with another key: give it with --current-key/--current-passphrase?)"))
 
 
 def _param(a, c: VehicleClient) -> int:

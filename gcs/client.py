@@ -10,6 +10,11 @@
   first waypoint otherwise (the mission protocol's own numbering, PX4's).
 - Commands (COMMAND_LONG, retried with ``confirmation`` until COMMAND_ACK): ``arm``, ``set_mode`` (ArduSub mode
   names), ``start_mission``, ``get_home``; parameters: ``param_list``, ``param_get``, ``param_set``.
+- MAVLink 2 signing (``signing_key``): everything sent is signed, its timestamp following the clock at every
+  message (also across retries, so a session idle for minutes still gets through); what the vehicle sends is
+  checked by the vehicle's own verifier (``firmware_py.link.signing``), and unsigned or wrongly signed frames are
+  dropped; when the vehicle goes silent that way, the error says the likely reason (wrong key, vehicle not
+  signing). SETUP_SIGNING is never written to the .tlog.
 - Every failure raises ``LinkError`` with a one-line reason (no vehicle, refused, timed out).
 
 Usage::
@@ -32,6 +37,7 @@ from pymavlink import mavutil
 from gcs.missions.model import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
                                 FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES, Home, Mission,
                                 MissionItem)
+from firmware_py.link.signing import REASONS, SIGNED, Signing, wall_timestamp
 from gcs.tlog import vehicle_time_ms
 
 __all__ = ["VehicleClient", "LinkError", "ConnectError", "MODES", "mode_number", "mode_name", "to_wire", "from_wire",
@@ -120,7 +126,8 @@ class VehicleClient:
     """One ground-station link to one vehicle."""
 
     def __init__(self, url: str = DEFAULT_URL, *, sysid: int = 255, compid: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
-                 recorder=None, heartbeat_period_s: float = 1.0, on_statustext=None):
+                 recorder=None, heartbeat_period_s: float = 1.0, on_statustext=None,
+                 signing_key: bytes | None = None, signing_clock=wall_timestamp):
         self.url = url
         self.conn = _open(url, sysid, compid)
         self.sysid, self.compid = sysid, compid
@@ -145,6 +152,58 @@ class VehicleClient:
         self._grow_rcvbuf()
         if recorder is not None:
             self.conn.mav.set_send_callback(self._sent)
+        self.signing_clock = signing_clock       # the signing timestamp now (10 us since 2015): injectable
+        self.verifier: Signing | None = None     # set while we sign: judges every frame from the vehicle
+        self.refused = 0                         # frames from the vehicle dropped by the verifier
+        self._refused_now: dict[str, int] = {}   # ... by reason, since the last frame taken
+        self._send = self.conn.mav.send
+        self.conn.mav.send = self._signed_send
+        if signing_key is not None:
+            self.enable_signing(signing_key)
+
+    # -- signing -----------------------------------------------------------------------------------------------
+    def enable_signing(self, key: bytes) -> None:
+        """Sign everything from now on with ``key``, and take only frames from the vehicle signed with it."""
+        s = self.conn.mav.signing
+        s.secret_key = bytes(key)
+        s.sign_outgoing = True
+        s.link_id = 0
+        s.timestamp = max(s.timestamp, self.signing_clock())
+        # pymavlink's own receive check is not used (it stores a stream's timestamp before it has checked the
+        # signature): it lets every frame through, and the verifier below decides
+        s.allow_unsigned_callback = lambda mav, msg_id: True
+        self.conn.mav.check_signature = lambda msgbuf, src_system, src_component: True
+        self.verifier = Signing(bytes(key), wall=self.signing_clock)
+
+    def disable_signing(self) -> None:
+        s = self.conn.mav.signing
+        s.secret_key = None
+        s.sign_outgoing = False
+        s.allow_unsigned_callback = None
+        self.conn.mav.__dict__.pop("check_signature", None)
+        self.verifier = None
+
+    def _signed_send(self, mavmsg, force_mavlink1: bool = False) -> None:
+        s = self.conn.mav.signing
+        if s.sign_outgoing:                      # the timestamp follows the clock at every message
+            now = self.signing_clock()
+            if s.timestamp < now:
+                s.timestamp = now
+        self._send(mavmsg, force_mavlink1=force_mavlink1)
+
+    def signing_hint(self) -> str:
+        """Why the vehicle's frames are being dropped, or ""."""
+        r = self._refused_now
+        if self.verifier is None or not r:
+            return ""
+        r = {k: r.get(k, 0) for k in ("bad_signature", "unsigned", "mavlink1", "replay", "old_stream")}
+        if r["bad_signature"]:
+            return (f"the vehicle's frames are refused: {r['bad_signature']} with a bad signature (a different key "
+                    f"on the vehicle?)")
+        if r["unsigned"] or r["mavlink1"]:
+            return (f"the vehicle's frames are refused: {r['unsigned'] + r['mavlink1']} unsigned (the vehicle is "
+                    f"not signing: set its key with 'auv-gcs signing setup')")
+        return f"the vehicle's frames are refused: {r['replay'] + r['old_stream']} replayed or too old"
 
     # -- plumbing --------------------------------------------------------------------------------------------
     def _grow_rcvbuf(self, size: int = 8 << 20) -> None:
@@ -161,7 +220,8 @@ class VehicleClient:
                 continue
 
     def _sent(self, msg) -> None:
-        self.recorder.on_sent(msg)
+        if msg.get_type() != "SETUP_SIGNING":        # a key never goes into a log
+            self.recorder.on_sent(msg)
 
     def __enter__(self):
         return self
@@ -199,6 +259,15 @@ class VehicleClient:
                 if msg.get_type() == "BAD_DATA":
                     self.bad_frames += 1
                     continue
+                v = self.verifier
+                if v is not None and msg.get_srcSystem() != self.sysid:
+                    verdict = v.check(msg.get_msgbuf(), 0)
+                    if verdict != SIGNED:            # unsigned or wrongly signed: not from our vehicle
+                        self.refused += 1
+                        why = "unsigned" if verdict >= 0 else REASONS[-1 - verdict]
+                        self._refused_now[why] = self._refused_now.get(why, 0) + 1
+                        continue
+                    self._refused_now.clear()
                 self._on_message(msg)
                 return msg
             left = end - time.monotonic()
@@ -207,7 +276,7 @@ class VehicleClient:
             self.conn.select(min(left, max(0.0, self._next_hb - time.monotonic()) + 1e-3, 0.1))
 
     def _on_message(self, msg) -> None:
-        if self.recorder is not None:
+        if self.recorder is not None and msg.get_type() != "SETUP_SIGNING":
             self.recorder.on_message(msg)
         if msg.get_srcSystem() == self.sysid:
             return                                  # our own echo (a loopback serial, a hub)
@@ -260,7 +329,8 @@ class VehicleClient:
         while True:
             left = end - time.monotonic()
             if left <= 0:
-                raise LinkError(f"no {what} within {timeout_s:g} s")
+                hint = self.signing_hint()
+                raise LinkError(hint if hint else f"no {what} within {timeout_s:g} s")
             msg = self.pump(left)
             if msg is None or msg.get_type() not in types or msg.get_srcSystem() == self.sysid:
                 continue
@@ -297,7 +367,9 @@ class VehicleClient:
             hb = self.wait("HEARTBEAT", timeout_s, "vehicle heartbeat on " + self.url,
                            cond=lambda m: m.type != mavlink.MAV_TYPE_GCS and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
         except LinkError:
-            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s") from None
+            hint = self.signing_hint()
+            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s"
+                            + (f": {hint}" if hint else "")) from None
         self.target_system, self.target_component = hb.get_srcSystem(), hb.get_srcComponent()
         self.armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         self.custom_mode, self.system_status = hb.custom_mode, hb.system_status
@@ -335,7 +407,8 @@ class VehicleClient:
                 why = self.statustext_since(texts, 0.5)
                 raise LinkError(f"{name} refused: {_enum_name('MAV_RESULT', ack.result)}" + (f" ({why})" if why else ""))
             return ack.result
-        raise LinkError(f"no COMMAND_ACK for {name} after {retries} tries")
+        hint = self.signing_hint()
+        raise LinkError(f"no COMMAND_ACK for {name} after {retries} tries" + (f": {hint}" if hint else ""))
 
     def arm(self, flag: bool = True) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if flag else 0.0)
