@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--json] [--quick]``.
+"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--signing] [--json] [--quick]``.
 
 Prints figures, asserts nothing. With no part flag every part runs.
 
@@ -9,6 +9,7 @@ Prints figures, asserts nothing. With no part flag every part runs.
   The core flies the paper's Table 1 against the paper's own linear models (eqs. 9, 11, 15 with the Euler
   kinematics), the mission restarting after 30 s of station keeping; only ``core.step`` is timed.
 - ``loop``, ``lockstep``, ``plant``: the process parts, from ``firmware_py.bench_loop``.
+- ``signing``: lockstep with and without signing on the ground-station link, from ``firmware_py.bench_signing``.
 
 Targets (issue 3 section 7): <= 10 us median per full step, >= 2x faster than the plain numpy step, 0 bytes.
 """
@@ -440,7 +441,7 @@ def _format_core(res: dict) -> str:
     return "\n".join(lines)
 
 
-PARTS = ("core", "loop", "lockstep", "plant")
+PARTS = ("core", "loop", "lockstep", "plant", "signing")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -470,13 +471,17 @@ def main(argv: list[str] | None = None) -> int:
         targets += core_targets(core)
         res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
         text.append(_format_core(core))
-    others = tuple(p for p in parts if p != "core")
+    others = tuple(p for p in parts if p not in ("core", "signing"))
     if others:
         from firmware_py import bench_loop
         loop = bench_loop.run_parts(others, quick=args.quick)
         res.update(loop)
         targets += bench_loop.targets(loop)
         text.append(bench_loop.format_table(loop))
+    if "signing" in parts:               # firmware_py/bench_signing.py: lockstep with signing on the GCS link
+        from firmware_py import bench_signing
+        res["signing"] = bench_signing.run(quick=args.quick)
+        text.append(bench_signing.format_table(res["signing"]))
     res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
     print(json.dumps(res, indent=1) if args.json else "\n\n".join(text))
     return 0

@@ -168,6 +168,8 @@ class Signing:
         self.timestamp = 0
         self.streams: dict[tuple[int, int, int], int] = {}
         self.rejected = dict.fromkeys(REASONS, 0)
+        self.rejections = 0               # all reasons together (a cheap "anything new?" for the text)
+        self._reported_total = 0
         self.accepted = 0
         self.unsigned_taken = 0
         self._reported = dict.fromkeys(REASONS, 0)
@@ -251,12 +253,14 @@ class Signing:
 
     def _reject(self, verdict: int) -> int:
         self.rejected[REASONS[-1 - verdict]] += 1
+        self.rejections += 1
         return verdict
 
     def rejection_text(self, wall_s: float) -> str | None:
         """At most every TEXT_EVERY_S: what was refused since the last text, or None."""
-        if wall_s < self._text_due:
+        if self.rejections == self._reported_total or wall_s < self._text_due:
             return None
+        self._reported_total = self.rejections
         new = {k: v - self._reported[k] for k, v in self.rejected.items() if v != self._reported[k]}
         if not new:
             return None

@@ -215,3 +215,15 @@ def test_links_that_cannot_open_are_one_line_errors():
                     None, *HOME)
     with pytest.raises(LinkError, match="at most 8"):
         GcsLink([f"udpout:127.0.0.1:{1000 + k}" for k in range(9)], core, params, Health(), None, *HOME)
+
+
+def test_setup_signing_is_never_forwarded(bench):
+    a, b, c = bench.st
+    bench.flush()
+    a.mav.setup_signing_send(251, 0, [7] * 32, 0)           # for station b's system: still not forwarded
+    a.mav.setup_signing_send(0, 0, [7] * 32, 0)             # broadcast: not forwarded either
+    bench.step(20)
+    time.sleep(0.02)
+    assert not b.take("SETUP_SIGNING") and not c.take("SETUP_SIGNING")
+    a.mav.command_long_send(251, 0, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert wait_for(lambda: b.take("COMMAND_LONG"), bench)   # while other messages for it are

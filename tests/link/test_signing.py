@@ -398,3 +398,9 @@ def test_the_fuzz_with_signing_on_changes_nothing(signed):
     assert st.streams[(255, 190, 0)] < sg.wall_timestamp() + 10 ** 7     # and none moved it ahead
     assert b.link.stats.rx_errors == 0 and sum(st.rejected.values()) > 300
     assert b.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == 0
+
+
+def test_the_signing_benchmark_frames_and_verifies_what_it_times():
+    from firmware_py.bench_signing import per_frame_us
+    r = per_frame_us(200)                  # its own assert: every signed frame timed was also accepted
+    assert set(r) == {"frame_unsigned_us", "frame_signed_us", "verify_us"} and all(v > 0 for v in r.values())
