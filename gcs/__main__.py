@@ -25,8 +25,8 @@ import tomllib
 from pathlib import Path
 
 import gcs  # noqa: F401  (MAVLink 2, common dialect, before pymavlink is imported)
-from firmware_py.geo import global_from_ned
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.geo import global_from_ned
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import DEFAULT_URL, MODES, ConnectError, LinkError, VehicleClient, mode_number
 from gcs.missions import FORMATS, MissionFileError, frame_name, load_mission, save_mission
 from gcs.tlog import Recorder
@@ -103,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _validate(a) -> None:
     """Everything that can be checked before touching the link."""
     non_negative("--timeout", a.timeout)
-    from firmware_py.link.signing import SigningError, key_from_file, key_from_passphrase
+    from auv_common.signing import SigningError, key_from_file, key_from_passphrase
     try:
         a.key = (key_from_file(a.signing_key) if a.signing_key else
                  key_from_passphrase(a.signing_passphrase) if a.signing_passphrase is not None else None)
@@ -353,7 +353,7 @@ def _dispatch(a, c: VehicleClient) -> int:
 def _signing(a, c: VehicleClient) -> int:
     """SETUP_SIGNING, then wait for the vehicle to answer signed with the new key (setup) or unsigned (disable);
     only then does this station switch. A time-out leaves both sides as they were."""
-    from firmware_py.link.signing import SIGNED, Signing
+    from auv_common.signing import SIGNED, Signing
     setup = a.action == "setup"
     new_key = a.key if setup else bytes(32)
     probe = Signing(a.key) if setup else None

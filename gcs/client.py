@@ -12,7 +12,7 @@
   names), ``start_mission``, ``get_home``; parameters: ``param_list``, ``param_get``, ``param_set``.
 - MAVLink 2 signing (``signing_key``): everything sent is signed, its timestamp following the clock at every
   message (also across retries, so a session idle for minutes still gets through); what the vehicle sends is
-  checked by the vehicle's own verifier (``firmware_py.link.signing``), and unsigned or wrongly signed frames are
+  checked by the vehicle's own verifier (``auv_common.signing``), and unsigned or wrongly signed frames are
   dropped; when the vehicle goes silent that way, the error says the likely reason (wrong key, vehicle not
   signing). SETUP_SIGNING is never written to the .tlog.
 - Every failure raises ``LinkError`` with a one-line reason (no vehicle, refused, timed out).
@@ -37,7 +37,7 @@ from pymavlink import mavutil
 from gcs.missions.model import (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
                                 FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES, Home, Mission,
                                 MissionItem)
-from firmware_py.link.signing import REASONS, SIGNED, Signing, wall_timestamp
+from auv_common.signing import REASONS, SIGNED, Signing, wall_timestamp
 from gcs.tlog import vehicle_time_ms
 
 __all__ = ["VehicleClient", "LinkError", "ConnectError", "MODES", "mode_number", "mode_name", "to_wire", "from_wire",

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gcs  # noqa: F401
-from firmware_py.child import ChildProcess
-from firmware_py.cpu import allowed_cpus, idlest_cpu
-from gcs.cli import Parser, Terminated, UsageError, non_negative, on_term
+from auv_common.child import ChildProcess
+from auv_common.cpu import allowed_cpus, idlest_cpu
+from auv_common.cli import Parser, Terminated, UsageError, non_negative, on_term
 from gcs.client import LinkError, VehicleClient
 from gcs.missions import Home, MissionFileError, load_mission, table1_path
 from gcs.run import Progress, fly_mission
@@ -213,7 +213,7 @@ def _is_link(text: str) -> bool:
 
 def _split_out(a) -> None:
     """``--out``: at most one output directory (``a.out``) and any number of links (``a.out_links``)."""
-    from firmware_py.hal.urls import LinkOpenError, check_url
+    from auv_common.urls import LinkOpenError, check_url
     outs = a.out if isinstance(a.out, list) else ([] if a.out is None else [a.out])
     links = [o for o in outs if _is_link(o)]
     dirs = [o for o in outs if not _is_link(o)]

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_py.link import fastpack as fp
 from firmware_py.link.context import LinkContext, LinkStats, VehicleTime
-from firmware_py.link.signing import DISCOVERY, SIGNED
+from auv_common.signing import DISCOVERY, SIGNED
 from firmware_py.link.transport import TransportError, open_transport
 
 __all__ = ["Channel", "TransportError", "MAX_LOSS_SOURCES"]
@@ -47,7 +47,7 @@ class Channel:
                  vtime: VehicleTime, bad_counter: Callable[[], None], signing=None, trusted: bool = False):
         self.index = index
         self.url = url
-        self.signing = signing                    # the vehicle's Signing (signing.py), or None: never signs
+        self.signing = signing                    # the vehicle's Signing (auv_common.signing), or None: never signs
         self.trusted = trusted                    # --gcs-trusted: unsigned frames are taken too
         self.stats = LinkStats()
         self.transport = open_transport(url, _make_parser, self.stats, sysid, compid)   # TransportError

@@ -72,7 +72,7 @@ class LinkContext:
         self.stats = stats
         self.streams = None               # the channel's Telemetry, set once it is built
         self.statustext = statustext
-        self.signed = False               # the message being handled passed the signature check (signing.py)
+        self.signed = False               # the message being handled passed the signature check (auv_common.signing)
         self.trusted = False              # the link was started trusted (--gcs-trusted): unsigned frames taken
         self._time = time
 

@@ -47,14 +47,14 @@ from firmware_py.link.mission_protocol import MissionProtocol
 from firmware_py.link.param_protocol import ParamProtocol
 from firmware_py.link.pilot import PILOT_PARAMS, PilotHandler
 from firmware_py.link.routing import Routes, target_of
-from firmware_py.link.signing import Signing
+from auv_common.signing import Signing
 from firmware_py.link.telemetry import CAPABILITIES, Telemetry
 from firmware_py.link.transport import SERIAL_TX_BUFFER  # noqa: F401  (documented here before)
 from firmware_py.mission.mission_file import MissionFileError, load_mission, save_mission
 from firmware_py.mission.store import MissionItemError, MissionStore
-from firmware_py.param_store import ParamStore
-from firmware_py.params import ParamDef, ParamTable
-from firmware_py.topics import FAILSAFE_GCS
+from firmware_py.config.param_store import ParamStore
+from firmware_py.config.params import ParamDef, ParamTable
+from firmware_py.flight.topics import FAILSAFE_GCS
 
 __all__ = ["GcsLink", "LinkError", "LinkStats", "LINK_PARAMS", "declare_link_params", "CAPABILITIES",
            "FS_CONTINUE", "FS_HOLD", "FS_SURFACE", "MAX_LINKS"]
@@ -126,7 +126,7 @@ class GcsLink:
     mission_file : str or None
         Keep the mission in this file across restarts (``load_stored_mission``, ``flush_mission``); None: not kept.
     signing : Signing or None
-        MAVLink 2 signing (``signing.py``): with a key, every link signs what it sends and takes only well-signed
+        MAVLink 2 signing (``auv_common.signing``): with a key, every link signs what it sends and takes only well-signed
         frames; SETUP_SIGNING sets or changes the key. None: no signing at all (SETUP_SIGNING refused).
     trusted : collection of str
         The connection strings of links started as trusted (``--gcs-trusted``: a cable, the local machine): they
@@ -528,7 +528,7 @@ class GcsLink:
     # --- mission hand-over to the core --------------------------------------------------------------------
     def _mission_changed(self, items) -> None:
         """MissionStore.on_change: the complete, validated mission goes to the core (items 1..N as waypoints)."""
-        from firmware_py.core import Waypoint
+        from firmware_py.flight.core import Waypoint
         self.core.set_mission([Waypoint(x=it.north_m, y=it.east_m, z=it.depth_m, radius_m=it.radius_m,
                                         hold_s=it.hold_s) for it in items])
         if self.mission_file is not None:

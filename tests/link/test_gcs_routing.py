@@ -8,13 +8,13 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.core import AutopilotCore
-from firmware_py.gains import load_gains
+from firmware_py.flight.core import AutopilotCore
+from firmware_py.config.gains import load_gains
 from firmware_py.link.gcs import GcsLink, LinkError
 from firmware_py.link.routing import MAX_ROUTES, Routes, target_of
-from firmware_py.params import build_default_table
-from firmware_py.perf import Perf
-from firmware_py.topics import Health
+from firmware_py.config.params import build_default_table
+from firmware_py.runtime.perf import Perf
+from firmware_py.flight.topics import Health
 from tests.conftest import free_udp_port
 
 HOME = (38.40, -9.30)
@@ -227,3 +227,47 @@ def test_setup_signing_is_never_forwarded(bench):
     assert not b.take("SETUP_SIGNING") and not c.take("SETUP_SIGNING")
     a.mav.command_long_send(251, 0, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     assert wait_for(lambda: b.take("COMMAND_LONG"), bench)   # while other messages for it are
+
+
+def test_a_serial_ground_station_link(tmp_path):
+    """The serial transport on a pseudo-terminal: a station on the other end gets the HEARTBEAT and an answer."""
+    import os
+    import pty
+    import tty
+    master, slave = pty.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    gains = load_gains()
+    params = build_default_table(gains)
+    core = AutopilotCore(params, gains)
+    link = GcsLink(os.ttyname(slave) + ",115200", core, params, Health(), Perf(50.0), *HOME)
+    rx = mavlink.MAVLink(None)
+    tx = mavlink.MAVLink(None, 255, 190)
+    got: list = []
+    try:
+        t = 0
+        for _ in range(200):
+            t += 20_000
+            link.update(t, 1000.0 + t * 1e-6)
+            try:
+                data = os.read(master, 4096) if __import__("select").select([master], [], [], 0)[0] else b""
+            except OSError:
+                data = b""
+            got += [m for m in (rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+            if any(m.get_type() == "HEARTBEAT" for m in got):
+                break
+        assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 for m in got)
+        os.write(master, tx.param_request_read_encode(1, 1, b"WP_KU", -1).pack(tx))
+        for _ in range(200):
+            t += 20_000
+            link.update(t, 1000.0 + t * 1e-6)
+            data = os.read(master, 4096) if __import__("select").select([master], [], [], 0)[0] else b""
+            got += [m for m in (rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+            if any(m.get_type() == "PARAM_VALUE" for m in got):
+                break
+        pv = [m for m in got if m.get_type() == "PARAM_VALUE"]
+        assert pv and pv[0].param_id == "WP_KU" and link.stats.rx_msgs == 1
+    finally:
+        link.close()
+        os.close(master)
+        os.close(slave)

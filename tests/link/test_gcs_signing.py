@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from firmware_py.link.signing import KeyStore, wall_timestamp
+from auv_common.signing import KeyStore, wall_timestamp
 from gcs.client import LinkError, VehicleClient
 from gcs.tlog import read_tlog
 from tests.conftest import PYTHON, free_udp_port

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing on the vehicle (firmware_py/link/signing.py): the verifier against pymavlink's signer both
+"""MAVLink 2 signing on the vehicle (auv_common/signing.py): the verifier against pymavlink's signer both
 ways, the order of its checks (nothing but a rejection counter changes for a refused frame), the key store and
 the signing clock, SETUP_SIGNING's rules, SYSID_MYGCS, and the link fuzzed with signing on. The link runs in
 process over real loopback UDP (tests/link/gcs_harness.py); a pymavlink ground station signs with the key."""
@@ -14,10 +14,10 @@ import stat
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_py.link import signing as sg
-from firmware_py.link.signing import (DISCOVERY, MAX_STREAMS, NEW_STREAM_WINDOW, SIGNED, UNSIGNED_OK, KeyStore,
+from auv_common import signing as sg
+from auv_common.signing import (DISCOVERY, MAX_STREAMS, NEW_STREAM_WINDOW, SIGNED, UNSIGNED_OK, KeyStore,
                                       Signing, SigningError, key_from_file, key_from_passphrase)
-from firmware_py.topics import FAILSAFE_GCS
+from firmware_py.flight.topics import FAILSAFE_GCS
 from tests.link.gcs_harness import LinkBench
 
 KEY = hashlib.sha256(b"sea trial").digest()
@@ -401,6 +401,6 @@ def test_the_fuzz_with_signing_on_changes_nothing(signed):
 
 
 def test_the_signing_benchmark_frames_and_verifies_what_it_times():
-    from firmware_py.bench_signing import per_frame_us
+    from firmware_py.bench.signing import per_frame_us
     r = per_frame_us(200)                  # its own assert: every signed frame timed was also accepted
     assert set(r) == {"frame_unsigned_us", "frame_signed_us", "verify_us"} and all(v > 0 for v in r.values())

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from firmware_py.link.signing import KeyStore
+from auv_common.signing import KeyStore
 from tests.conftest import PYTHON, free_udp_port, wait_until
 from tests.fwproc import firmware_args, sitl_args
 
@@ -140,3 +140,42 @@ def test_a_torn_store_and_bad_keys_are_one_line_errors_at_start(tmp_path):
                            text=True, timeout=60)
         assert r.returncode == 2 and text in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_a_replayed_signed_packet_is_refused_by_the_process(spawn, tmp_path):
+    """A signed DO_SET_MODE captured on the wire and sent again from another socket: taken once, refused as a
+    replay the second time (the vehicle's counters in --perf-json)."""
+    import socket as _socket
+    plant, gcs_port = free_udp_port(), free_udp_port()
+    perf = tmp_path / "perf.json"
+    fw = spawn(firmware_args(plant, gcs_port, "--signing-passphrase", "seatrial", "--perf-json", str(perf)),
+               name="fw")
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190,
+                                     dialect="common")
+    raw = _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM)
+    try:
+        assert stamps(gcs, 2.0)
+        vehicle = next(iter(gcs.clients))
+        mav = mavlink.MAVLink(None, 255, 190)
+        mav.signing.secret_key = hashlib.sha256(b"seatrial").digest()
+        mav.signing.sign_outgoing = True
+        from auv_common.signing import wall_timestamp
+        mav.signing.timestamp = wall_timestamp()
+        captured = mav.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 16, 0, 0, 0, 0, 0).pack(mav)
+        raw.sendto(captured, vehicle)
+        hb = None
+        end = time.monotonic() + 5
+        while time.monotonic() < end and (hb is None or hb.custom_mode != 16):
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert hb is not None and hb.custom_mode == 16
+        mav2 = mavlink.MAVLink(None, 255, 190)           # unsigned: back to MANUAL is refused
+        raw.sendto(mav2.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 19, 0, 0, 0, 0, 0).pack(mav2),
+                   vehicle)
+        raw.sendto(captured, vehicle)                     # the replay
+        time.sleep(1.0)
+    finally:
+        raw.close()
+        gcs.close()
+    assert fw.stop() == 0
+    s = json.loads(perf.read_text())["signing"]
+    assert s["rejected_replay"] == 1 and s["rejected_unsigned"] >= 1 and s["accepted"] >= 1

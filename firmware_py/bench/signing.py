@@ -30,7 +30,7 @@ PASSPHRASE = "bench-signing"
 def _lockstep_once(signed: bool, sim_s: float, workdir: Path, cpu: int | None, tag: str) -> dict:
     """One Table 1 run in lockstep: the autopilot's real-time factor, the ground-station link task's mean time
     per run and the messages it sent per vehicle second."""
-    from firmware_py.bench_loop import FORCE_ARM, PY, _Child, _free_port
+    from firmware_py.bench.loop import FORCE_ARM, PY, _Child, _free_port
     from gcs.client import VehicleClient
     from gcs.missions import load_mission, table1_path
     from gcs.missions.model import Home
@@ -86,7 +86,7 @@ def per_frame_us(n: int = 20000) -> dict:
     from pymavlink.dialects.v20 import common as mavlink
 
     from firmware_py.link import fastpack as fp
-    from firmware_py.link.signing import Signing
+    from auv_common.signing import Signing
 
     key = hashlib.sha256(PASSPHRASE.encode()).digest()
 
@@ -121,7 +121,7 @@ def per_frame_us(n: int = 20000) -> dict:
 
 
 def run(quick: bool = False, sim_s: float | None = None, pairs: int | None = None) -> dict:
-    from firmware_py.cpu import idlest_cpu
+    from auv_common.cpu import idlest_cpu
     sim_s = sim_s if sim_s is not None else (60.0 if quick else 600.0)
     pairs = pairs if pairs is not None else (1 if quick else 4)
     unsigned, signed = [], []

@@ -1,4 +1,4 @@
-"""MAVLink 2 message signing, vehicle side: the verifier, the signing clock and the key store.
+"""MAVLink 2 message signing: the verifier, the signing clock and the key store (the vehicle's, and auv-gcs's).
 
 The verifier is the vehicle's own (pymavlink's receive-side check records a stream's timestamp before it knows
 the signature is good, so a forged packet can poison a stream; it is never used here: the link's parsers have no
