@@ -68,9 +68,9 @@ def _lockstep_once(signed: bool, sim_s: float, workdir: Path, cpu: int | None, t
     d = json.loads(pj.read_text())
     if signed and not d["signing"]["active"]:
         raise RuntimeError("the signed run did not sign")
-    ticks_s = d["last_tick_t_s"] if d.get("last_tick_t_s") else sim_s
+    vehicle_s = d["last_tick_t_s"] - d["first_tick_t_s"]
     return {"realtime_factor": float(d["realtime_factor"]), "gcs_link_avg_us": float(d["tasks"][1]["avg_us"]),
-            "gcs_msgs_per_vehicle_s": d["gcs"]["tx_msgs"] / ticks_s if ticks_s > 0 else 0.0}
+            "gcs_msgs_per_vehicle_s": d["gcs"]["tx_msgs"] / vehicle_s if vehicle_s > 0 else 0.0}
 
 
 def lockstep_pair(sim_s: float, workdir: Path, cpu: int | None, k: int) -> tuple[dict, dict]:
