@@ -7,8 +7,11 @@ the figures as a dict).
   from a signing ``auv-gcs`` client verified); ``cost_percent`` is 100 * (1 - signed / unsigned) of the median
   real-time factors, the target at most 10 %. Pairs alternate so that a change of the host's other load falls on
   both; on a shared host single runs vary by more than the cost itself, which is why the medians are compared,
-  and why ``signing_share_percent`` is given too: the signatures' own time (frames per vehicle second times the
-  extra framing time per frame) as a share of the wall time a vehicle second takes unsigned.
+  and why ``cpu_cost_percent`` is given too: the autopilot process's own CPU time per run, signed against
+  unsigned (the plant's is the same in both, so this bounds what signing can cost the pair from above, and it
+  depends far less on the host's other load than the pace does); the target is met when both are within 10 %.
+  ``signing_share_percent``: the signatures' own time (frames per vehicle second times the extra framing time
+  per frame) as a share of the wall time a vehicle second takes unsigned.
 - ``per_frame_us``: in process, the cost of one frame: framing a telemetry message without and with its
   signature (``fastpack``), and judging a signed frame (``Signing.check``: SHA-256 and the stream table).
 """
@@ -70,6 +73,7 @@ def _lockstep_once(signed: bool, sim_s: float, workdir: Path, cpu: int | None, t
         raise RuntimeError("the signed run did not sign")
     vehicle_s = d["last_tick_t_s"] - d["first_tick_t_s"]
     return {"realtime_factor": float(d["realtime_factor"]), "gcs_link_avg_us": float(d["tasks"][1]["avg_us"]),
+            "fw_cpu_s": float(d["cpu_s"]),
             "gcs_msgs_per_vehicle_s": d["gcs"]["tx_msgs"] / vehicle_s if vehicle_s > 0 else 0.0}
 
 
@@ -134,6 +138,9 @@ def run(quick: bool = False, sim_s: float | None = None, pairs: int | None = Non
     mu = statistics.median(r["realtime_factor"] for r in unsigned)
     ms = statistics.median(r["realtime_factor"] for r in signed)
     cost = 100.0 * (1.0 - ms / mu) if mu > 0 else 0.0
+    cu = statistics.median(r["fw_cpu_s"] for r in unsigned)
+    cs = statistics.median(r["fw_cpu_s"] for r in signed)
+    cpu_cost = 100.0 * (cs / cu - 1.0) if cu > 0 else 0.0
     lu = statistics.median(r["gcs_link_avg_us"] for r in unsigned)
     ls = statistics.median(r["gcs_link_avg_us"] for r in signed)
     frames = per_frame_us(5000 if quick else 20000)
@@ -144,7 +151,10 @@ def run(quick: bool = False, sim_s: float | None = None, pairs: int | None = Non
             "realtime_factor_unsigned": [round(r["realtime_factor"], 2) for r in unsigned],
             "realtime_factor_signed": [round(r["realtime_factor"], 2) for r in signed],
             "median_unsigned": round(mu, 2), "median_signed": round(ms, 2), "cost_percent": round(cost, 2),
-            "target_percent": TARGET_PERCENT, "target_met": cost <= TARGET_PERCENT,
+            "fw_cpu_s_unsigned": [round(r["fw_cpu_s"], 3) for r in unsigned],
+            "fw_cpu_s_signed": [round(r["fw_cpu_s"], 3) for r in signed],
+            "cpu_cost_percent": round(cpu_cost, 2),
+            "target_percent": TARGET_PERCENT, "target_met": cost <= TARGET_PERCENT and cpu_cost <= TARGET_PERCENT,
             "gcs_link_avg_us_unsigned": round(lu, 1), "gcs_link_avg_us_signed": round(ls, 1),
             "gcs_msgs_per_vehicle_s": round(msgs, 1),
             "signing_share_percent": round(100.0 * sign_us_per_vehicle_s * mu / 1e6, 2),
@@ -157,8 +167,10 @@ def format_table(r: dict) -> str:
         f"signing: lockstep Table 1, {r['pairs']} pair(s) of {r['sim_s']:g} s simulated, CPU {r['cpu']}",
         f"  real-time factor unsigned {r['realtime_factor_unsigned']} (median {r['median_unsigned']})",
         f"  real-time factor signed   {r['realtime_factor_signed']} (median {r['median_signed']})",
-        f"  cost {r['cost_percent']:.1f} % (target <= {r['target_percent']:g} %: "
-        f"{'met' if r['target_met'] else 'NOT met'})",
+        f"  autopilot CPU per run unsigned {r['fw_cpu_s_unsigned']} s, signed {r['fw_cpu_s_signed']} s "
+        f"(median +{r['cpu_cost_percent']:.1f} %)",
+        f"  cost {r['cost_percent']:.1f} % of the pace, {r['cpu_cost_percent']:.1f} % of the autopilot's CPU time "
+        f"(target <= {r['target_percent']:g} %, both: {'met' if r['target_met'] else 'NOT met'})",
         f"  GCS link task {r['gcs_link_avg_us_unsigned']} us unsigned, {r['gcs_link_avg_us_signed']} us signed "
         f"per run; {r['gcs_msgs_per_vehicle_s']} messages per vehicle second",
         f"  per frame: framing {f['frame_unsigned_us']} us unsigned, {f['frame_signed_us']} us signed; "

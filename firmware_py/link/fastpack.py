@@ -57,6 +57,8 @@ class FastSender:
         self.mav = conn.mav
         self._layouts: dict[type, _Layout] = {}
         self._crc = _crc or _crc_slow
+        self._key = None
+        self._key_hash = None
 
     def pack(self, cls, *fields) -> bytes:
         lay = self._layouts.get(cls)
@@ -87,7 +89,13 @@ class FastSender:
         # MAVLink 2 signing, as pymavlink's sign_packet: link id, 48-bit timestamp, 48-bit SHA-256 signature
         frame = body + _CRC.pack(crc) + _SIGN_HEAD.pack(signing.link_id, signing.timestamp)[:7]
         signing.timestamp += 1
-        return frame + _sha256(signing.secret_key + frame).digest()[:6]
+        key = signing.secret_key
+        if key is not self._key:                 # SHA-256 of the key prefix once per key, copied per frame
+            self._key = key
+            self._key_hash = _sha256(key)
+        h = self._key_hash.copy()
+        h.update(frame)
+        return frame + h.digest()[:6]
 
     def send(self, cls, *fields) -> None:
         buf = self.pack(cls, *fields)

@@ -176,6 +176,7 @@ class GcsLink:
         self.signing = signing
         self.trusted = frozenset(trusted)
         self.signing_error = ""                   # the last key-store write error
+        self._sign_tick_s = -math.inf
         for i, u in enumerate(urls):
             self._open(i, u)
         say = self.statustext
@@ -301,8 +302,10 @@ class GcsLink:
         t.wall_s = wall_s
         signing = self.signing
         if signing is not None and signing.key is not None:
-            for ch in self.channels:             # the outgoing timestamps follow the clock, never back
-                signing.tick_sender(ch.mav)
+            if wall_s >= self._sign_tick_s:      # the outgoing timestamps follow the clock (once a second)
+                self._sign_tick_s = wall_s + 1.0
+                for ch in self.channels:
+                    signing.tick_sender(ch.mav)
             text = signing.rejection_text(wall_s)
             if text is not None:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, text)    # signed: a keyed station can trust it

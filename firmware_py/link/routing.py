@@ -54,7 +54,7 @@ class Routes:
                 out.append(link)
         return tuple(out)
 
-    def all_but(self, exclude: int, n_links: int) -> range | tuple[int, ...]:
+    def all_but(self, exclude: int, n_links: int) -> tuple[int, ...]:
         return tuple(i for i in range(n_links) if i != exclude)
 
     def table(self) -> list[tuple[int, int, int]]:

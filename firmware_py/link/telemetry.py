@@ -74,6 +74,7 @@ PERF_NAMES: tuple[tuple[str, str], ...] = (
 )
 
 # NAMED_VALUE_FLOAT names of the signing rejection counters (since start, per reason), sent while signing is on
+# once the reason has happened
 SIGNING_NAMES: tuple[tuple[str, str], ...] = (
     ("SIG_BADSIG", "bad_signature"), ("SIG_REPLAY", "replay"), ("SIG_OLD", "old_stream"),
     ("SIG_UNSIGN", "unsigned"), ("SIG_MAV1", "mavlink1"),
@@ -378,6 +379,9 @@ class Telemetry:
             v = getattr(perf, attr)
             self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(v))
         sg = self._signing
-        if sg is not None and sg.key is not None:
+        if sg is not None and sg.key is not None and sg.rejections:
+            rejected = sg.rejected
             for name, reason in SIGNING_NAMES:
-                self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(sg.rejected[reason]))
+                n = rejected[reason]
+                if n:                            # a reason that never happened costs the link nothing
+                    self.fast.send(fp.NAMED_VALUE_FLOAT, ms, name.encode(), float(n))
