@@ -18,7 +18,7 @@ import sys
 
 import sitl  # noqa: F401  (MAVLink 2, common dialect)
 
-from auv_common.cli import Parser, parse
+from auv_common.cli import Parser, add_version, parse
 
 __all__ = ["main", "build_parser", "initial_state"]
 
@@ -102,9 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"MAVLink component id (default {COMPONENT_ID}, MAV_COMP_ID_PERIPHERAL)")
     p.add_argument("--cpu", type=_int_in("--cpu", 0, 4095), default=None, metavar="N",
                    help="pin the process to CPU N (skipped if not permitted)")
+    p.add_argument("--check", action="store_true",
+                   help="check the command line and the vehicle file, then exit: 0, or 2 with the one-line error; "
+                        "nothing is opened or written")
     p.add_argument("--log-states", metavar="FILE",
                    help="write every control step's state as binary records (int64 t_us, 12 float64)")
     p.add_argument("--quiet", action="store_true", help="no 'waiting for ...' lines on stderr")
+    add_version(p)
     return p
 
 
@@ -162,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.current is not None:
         auv.current_ned = tuple(args.current)
     x0 = initial_state(args, auv)
+    if args.check:
+        return 0
 
     if args.log_states:
         try:

@@ -44,7 +44,8 @@ class Channel:
     """One link: ``receive(handle, max_msgs, end)``, ``write(buf)``, ``ctx`` for the handlers."""
 
     def __init__(self, index: int, url: str, sysid: int, compid: int, statustext: Callable[[int, str], None],
-                 vtime: VehicleTime, bad_counter: Callable[[], None], signing=None, trusted: bool = False):
+                 vtime: VehicleTime, bad_counter: Callable[[], None], signing=None, trusted: bool = False,
+                 text_now=None, reason=None, queued=None):
         self.index = index
         self.url = url
         self.signing = signing                    # the vehicle's Signing (auv_common.signing), or None: never signs
@@ -54,7 +55,8 @@ class Channel:
         self.datagram = self.transport.datagram
         self.mav = mavlink.MAVLink(self, srcSystem=sysid, srcComponent=compid)
         self.fast = fp.FastSender(self)           # the periodic streams: same seq and ids as mav
-        self.ctx = LinkContext(index, url, sysid, compid, self.mav, self.fast, self.stats, statustext, vtime)
+        self.ctx = LinkContext(index, url, sysid, compid, self.mav, self.fast, self.stats, statustext, vtime,
+                               text_now=text_now, reason=reason, queued=queued)
         self.ctx.trusted = trusted
         if signing is not None:
             signing.arm_sender(self.mav, index)

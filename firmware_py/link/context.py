@@ -9,7 +9,9 @@ reaches into another handler.
 - ``ctx.mav``: the channel's pymavlink encoder (``ctx.mav.command_ack_send(...)``): its own sequence numbers,
   this vehicle's system and component ids; ``ctx.fast``: the same framing without message objects (telemetry)
 - ``ctx.guarded_send(fn, *args)``: call a message builder; a build or write error is counted on this channel
-- ``ctx.statustext(severity, text)``: a STATUSTEXT, to every ground station (a vehicle's messages are for all)
+- ``ctx.statustext(severity, text)``: a STATUSTEXT, to every ground station (a vehicle's messages are for all);
+  ``ctx.send_text_now(severity, text)`` / ``ctx.send_reason(mark)``: a refusal's reason sent at once, with the
+  STATUSTEXT id its answer carries (``mark = ctx.texts_queued()`` before the handler runs)
 - ``ctx.now_us``: vehicle time (simulation time in lockstep), us; ``ctx.sysid``, ``ctx.compid``: our ids
 - ``ctx.for_us(target_system, target_component)``: addressed to this vehicle (0 = broadcast)
 - ``ctx.stats``: the channel's counters (``LinkStats``); ``ctx.streams``: the channel's telemetry (its rates)
@@ -59,10 +61,11 @@ class VehicleTime:
 class LinkContext:
     """The narrow view of one channel given to the handlers (see the module docstring)."""
     __slots__ = ("chan", "name", "sysid", "compid", "mav", "fast", "stats", "streams", "statustext", "signed",
-                 "trusted", "_time")
+                 "trusted", "send_text_now", "send_reason", "texts_queued", "_time")
 
     def __init__(self, chan: int, name: str, sysid: int, compid: int, mav, fast, stats: LinkStats,
-                 statustext: Callable[[int, str], None], time: VehicleTime):
+                 statustext: Callable[[int, str], None], time: VehicleTime, text_now=None, reason=None,
+                 queued=None):
         self.chan = chan                  # index of the channel (0 = the first --gcs)
         self.name = name                  # its connection string
         self.sysid = sysid
@@ -72,6 +75,11 @@ class LinkContext:
         self.stats = stats
         self.streams = None               # the channel's Telemetry, set once it is built
         self.statustext = statustext
+        # a refusal's reason sent ahead of the queue, with an id (its answer names the id): the text now, the
+        # last text queued since a mark (``texts_queued()``)
+        self.send_text_now = text_now or (lambda severity, text: statustext(severity, text) or 0)
+        self.send_reason = reason or (lambda mark: 0)
+        self.texts_queued = queued or (lambda: 0)
         self.signed = False               # the message being handled passed the signature check (auv_common.signing)
         self.trusted = False              # the link was started trusted (--gcs-trusted): unsigned frames taken
         self._time = time

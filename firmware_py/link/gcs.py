@@ -38,6 +38,7 @@ from typing import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from auv_common.urls import LinkOpenError, check_port_free
 from firmware_py.link.channel import Channel, TransportError
 from firmware_py.link.commands import MODE_NAMES, MODE_POSHOLD, MODE_SURFACE, CommandHandler
 from firmware_py.link.context import LinkContext, LinkStats, VehicleTime
@@ -166,6 +167,7 @@ class GcsLink:
             raise LinkError(f"home: {e}") from None
         self._texts: collections.deque = collections.deque(maxlen=STATUSTEXT_QUEUE)
         self._text_id = 0
+        self.texts_queued = 0                       # STATUSTEXTs queued so far (a mark for ``send_reason``)
         self._gcs_seen = False
         self._gcs_last_s = -math.inf
         self._fs_active = False
@@ -222,8 +224,14 @@ class GcsLink:
             self.close()
             raise LinkError("--gcs: empty connection string")
         try:
+            check_port_free(url, "--gcs")       # a port another program holds: one line naming it
+        except LinkOpenError as e:
+            self.close()
+            raise LinkError(str(e)) from None
+        try:
             ch = Channel(index, url, self.sysid, self.compid, self.statustext, self.time, self._count_bad,
-                         signing=self.signing, trusted=url in self.trusted)
+                         signing=self.signing, trusted=url in self.trusted, text_now=self.send_text_now,
+                         reason=self.send_reason, queued=self._texts_queued)
         except TransportError as e:
             self.close()
             raise LinkError(f"--gcs {url}: {e}") from None
@@ -510,23 +518,50 @@ class GcsLink:
         is chunked."""
         text = " ".join(str(text).split())           # one line
         self._texts.append((int(severity), text))
+        self.texts_queued += 1
 
     def _send_texts(self, n: int) -> None:
         while self._texts and n > 0:
             severity, text = self._texts.popleft()
             n -= 1
-            raw = text.encode("ascii", errors="replace")
-            if len(raw) <= 50:
-                for ctx in self.links:
-                    ctx.guarded_send(ctx.mav.statustext_send, severity, raw, 0, 0)
-                continue
-            self._text_id = self._text_id % 65535 + 1     # id != 0 marks a chunked text (MAVLink 2)
-            chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
-            if len(chunks[-1]) == 50 and len(chunks) < 255:
-                chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
+            self._send_text(severity, text, False)
+
+    def _texts_queued(self) -> int:
+        return self.texts_queued
+
+    def send_reason(self, mark: int) -> int:
+        """Send the last STATUSTEXT queued since ``mark`` (a ``texts_queued`` value) now, ahead of the queue, with
+        a STATUSTEXT id, to every link; returns the id, 0 when nothing was queued since ``mark``.
+
+        A refusal's answer (COMMAND_ACK result_param2, docs/mavlink.md) carries this id, and the text goes out
+        before the answer, so a ground station shows the reason given for that refusal and no other text."""
+        if self.texts_queued == mark or not self._texts:
+            return 0
+        severity, text = self._texts.pop()
+        return self._send_text(severity, text, True)
+
+    def send_text_now(self, severity: int, text: str) -> int:
+        """A STATUSTEXT sent at once to every link, ahead of the queue, with an id (returned): the reason of a
+        refusal whose answer follows (a refusing MISSION_ACK, the PARAM_VALUE that keeps the old value)."""
+        self.statustext(severity, text)
+        return self.send_reason(self.texts_queued - 1)
+
+    def _send_text(self, severity: int, text: str, with_id: bool) -> int:
+        """One STATUSTEXT to every link, chunked above 50 characters; returns its id (0: a single chunk sent
+        without one)."""
+        raw = text.encode("ascii", errors="replace")
+        if len(raw) <= 50 and not with_id:
             for ctx in self.links:
-                for k, chunk in enumerate(chunks):
-                    ctx.guarded_send(ctx.mav.statustext_send, severity, chunk, self._text_id, k)
+                ctx.guarded_send(ctx.mav.statustext_send, severity, raw, 0, 0)
+            return 0
+        self._text_id = self._text_id % 65535 + 1     # id != 0: a text of one or more chunks (MAVLink 2)
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)][:255]
+        if len(chunks[-1]) == 50 and len(chunks) < 255:
+            chunks.append(b"")                        # an empty chunk ends a text of a multiple of 50
+        for ctx in self.links:
+            for k, chunk in enumerate(chunks):
+                ctx.guarded_send(ctx.mav.statustext_send, severity, chunk, self._text_id, k)
+        return self._text_id
 
     # --- mission hand-over to the core --------------------------------------------------------------------
     def _mission_changed(self, items) -> None:

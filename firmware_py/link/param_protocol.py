@@ -119,7 +119,7 @@ class ParamProtocol:
             self.sets_ok += 1
         except ParamError as e:
             self.sets_refused += 1
-            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")
+            ctx.send_text_now(mavlink.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {e}")   # before the PARAM_VALUE
         index = t.index(name)
         self.send_value(ctx, index)                    # the answer, on the link that asked
         for other in self.links:                       # and the value, for everyone else's copy

@@ -27,7 +27,7 @@ import time
 import firmware_py  # noqa: F401  (MAVLINK20 / MAVLINK_DIALECT before pymavlink is imported)
 from firmware_py.flight.modes import Mode
 
-from auv_common.cli import Parser, UsageError, fail
+from auv_common.cli import Parser, UsageError, add_version, fail
 
 __all__ = ["main", "build_parser", "MODE_NAMES", "DEFAULT_HOME", "DEFAULT_GCS_URL"]
 
@@ -92,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fifo", action="store_true", help="SCHED_FIFO priority 50 (quietly skipped if not permitted)")
     p.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds (wall)")
     p.add_argument("--sysid", type=int, default=1, metavar="ID", help="MAVLink system id (default 1)")
+    p.add_argument("--check", action="store_true",
+                   help="check the command line and the files it names (gains, parameters, stores), then exit: "
+                        "0, or 2 with the one-line error; no link is opened")
+    add_version(p)
     return p
 
 
@@ -236,6 +240,8 @@ class Firmware:
         self.core = core = AutopilotCore(params, gains)
         if mode is not None and not core.set_mode(mode):
             raise UsageError(f"--mode {args.mode!r}: mode {mode} cannot be entered at start (AUTO needs a mission)")
+        if args.check:
+            return                       # --check: every argument was accepted; no link, no loop
         self.health = Health()
         self.lockstep = bool(args.lockstep)
         rate = params.get("LOOP_RATE")
@@ -494,6 +500,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         return fail("auv-firmware", e)
     except KeyboardInterrupt:
+        return 0
+    if args.check:
         return 0
 
     def on_signal(signum, frame):

@@ -207,7 +207,7 @@ def test_links_that_cannot_open_are_one_line_errors():
     params = build_default_table(gains)
     core = AutopilotCore(params, gains)
     port = free_udp_port()
-    with pytest.raises(LinkError, match=r"--gcs udpin:127\.0\.0\.1:\d+: cannot listen"):
+    with pytest.raises(LinkError, match=r"--gcs: udpin:127\.0\.0\.1:\d+: UDP port \d+ is already in use"):
         import socket
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
             taken.bind(("127.0.0.1", port))

@@ -134,11 +134,15 @@ def test_bad_out_links_are_refused_before_anything_starts(argv, text, capsys):
     assert text in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_no_mission_passes_the_signing_options_on():
+def test_no_mission_passes_the_signing_options_on(tmp_path, capsys):
     a = _args("--no-mission", "--signing-passphrase", "seatrial")
     _sitl, fw = sim.vehicle_args(a, None, 40000, sim.gcs_urls(a), None)
     assert _opt(fw, "--signing-passphrase") == "seatrial" and "--signing-key" not in fw
-    a = _args("--no-mission", "--signing-key", "/some/key")
+    key = tmp_path / "k.hex"
+    key.write_text("ab" * 32)
+    a = _args("--no-mission", "--signing-key", str(key))
     _sitl, fw = sim.vehicle_args(a, None, 40000, sim.gcs_urls(a), None)
-    assert _opt(fw, "--signing-key") == "/some/key"
+    assert _opt(fw, "--signing-key") == str(key)
     assert sim.main(["--signing-passphrase", "x"]) == 2          # a flown mission: not with signing options
+    assert sim.main(["--no-mission", "--signing-key", str(tmp_path / "none")]) == 2     # checked before the start
+    assert "--signing-key" in capsys.readouterr().err
