@@ -158,7 +158,7 @@ class UdpIn(_Udp):
             self.sock.bind((self.host, self.port_no))
         except OSError as e:
             self.sock.close()
-            raise TransportError(f"cannot listen: {e.strerror or e}") from None
+            raise TransportError(f"cannot open: {e.strerror or e}") from None
         self._poller.register(self.sock.fileno(), select.POLLIN)
         self.peer_seen: dict[tuple, float] = {}      # address -> monotonic time of its last good message
         self._last_addr = None
@@ -373,7 +373,7 @@ class TcpServer(_TcpBase):
             self.listener.listen(TCP_MAX_CLIENTS)
         except OSError as e:
             self.listener.close()
-            raise TransportError(f"cannot listen: {e.strerror or e}") from None
+            raise TransportError(f"cannot open: {e.strerror or e}") from None
         self.listener.setblocking(False)
         self._poller.register(self.listener.fileno(), select.POLLIN)
         self.accepted = 0
