@@ -20,9 +20,19 @@ from pymavlink import mavutil
 from gcs.client import LinkError, VehicleClient, mode_name
 from gcs.missions.model import Home, Mission
 
-__all__ = ["fly_mission", "RunResult", "Progress"]
+__all__ = ["fly_mission", "RunResult", "Progress", "default_timeout_s"]
 
 mavlink = mavutil.mavlink
+
+
+def default_timeout_s(points, station_keep_s: float) -> float:
+    """A mission's default time-out, vehicle s from its start: the path from home (0, 0, 0) through ``points``
+    (local NED, m) flown at an average 0.2 m/s, at least 120 s, plus the station keeping."""
+    length, prev = 0.0, (0.0, 0.0, 0.0)
+    for p in points:
+        length += math.dist(prev, p)
+        prev = p
+    return max(120.0, length / 0.2) + station_keep_s
 
 
 @dataclass
@@ -132,11 +142,7 @@ def fly_mission(client: VehicleClient, mission: Mission, *, local: bool = False,
             client.set_mode("AUTO")
         progress.event(f"mission started at vehicle time {client.vehicle_time_s:.1f} s")
         if timeout_s is None:
-            length, prev = 0.0, (0.0, 0.0, 0.0)
-            for p in points:
-                length += math.dist(prev, p)
-                prev = p
-            timeout_s = max(120.0, length / 0.2) + station_keep_s
+            timeout_s = default_timeout_s(points, station_keep_s)
         while True:
             if check is not None:
                 why = check()

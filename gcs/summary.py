@@ -10,6 +10,10 @@
   ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, ticks_per_wall_s, realtime_factor, overruns,
   wake_p99_us}, ``overshoot_m`` and ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
+- ``track_errors(flight) -> dict``: cross-track and depth error along the mission's legs (RMS and max).
+- ``verdict(summary, ended) -> (success, reason)``: one run judged from its summary: every waypoint in order,
+  station keeping held, every check true. auv-sim and the in-process flights of ``auv-campaign``
+  (``gcs.campaign``, which builds a ``Flight`` from what its autopilot saw) are judged by these same functions.
 
 Definitions (docs/simulation.md):
 - ``time_s`` of a waypoint: vehicle time of the first LOCAL_POSITION_NED sample after its
@@ -23,6 +27,10 @@ Definitions (docs/simulation.md):
   planar distance from that line until waypoint k+1 is accepted: how wide the turn swings out. For the last
   waypoint it is how far the vehicle went beyond the waypoint along its incoming leg while station keeping.
   The run's ``overshoot_m`` is the mean over the turning waypoints 1..N-1.
+- ``track_errors``: leg k runs from waypoint k-1 (the start position for k = 1) to waypoint k and is flown from the
+  acceptance of waypoint k-1 (the start) to that of waypoint k (the end of the log if never accepted); the
+  station keeping is not part of it. The cross-track error is the planar distance to the leg's segment, the depth
+  error |z - z_leg| with z_leg interpolated between the two waypoints' depths at the along-track position.
 - ``loop.rate_hz``: the control loop rate in vehicle time, from the LOCAL_POSITION_NED stamps of the flight
   (MISSION_START to the end of the log), which ``fly_mission`` streams once per control tick: ticks over the
   vehicle time they span, a gap of k median spacings counted as k ticks (a dropped frame is not a slower loop;
@@ -42,7 +50,7 @@ from pymavlink import mavutil
 from firmware_py.geo import ned_from_global
 from gcs.tlog import read_tlog, vehicle_time_ms
 
-__all__ = ["Flight", "load_flight", "summarize", "conclusions", "LIMITS", "LOOP_NAMES"]
+__all__ = ["Flight", "load_flight", "summarize", "conclusions", "track_errors", "verdict", "LIMITS", "LOOP_NAMES"]
 
 mavlink = mavutil.mavlink
 
@@ -314,3 +322,53 @@ def conclusions(runs: dict) -> dict:
             out[f"{ctl}_overshoot_m"], out[f"{ctl}_beta0_overshoot_m"] = ob, oz
             out[f"{ctl}_beta_reduces_overshoot"] = ob is not None and oz is not None and ob < oz
     return out
+
+
+def track_errors(fl: Flight) -> dict:
+    """Cross-track and depth errors over the mission's legs (see module docstring), m; None without samples."""
+    n = len(fl.waypoints)
+    start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
+    out = {"cross_track_rms_m": None, "cross_track_max_m": None, "depth_rms_m": None, "depth_max_m": None}
+    if not n or not len(fl.t):
+        return out
+    reached = dict(fl.reached)
+    a = _pos_at(fl, start)
+    t0 = start
+    xt, dz = [], []
+    for k in range(1, n + 1):
+        b = np.array(fl.waypoints[k - 1][:3], float)
+        t1 = reached.get(k, fl.end_s)
+        sel = (fl.t >= t0 - 1e-9) & (fl.t <= t1 + 1e-9)
+        if sel.any():
+            pts = fl.pos[sel]
+            d = b[:2] - a[:2]
+            norm2 = float(d @ d)
+            s = np.clip(((pts[:, :2] - a[:2]) @ d) / norm2, 0.0, 1.0) if norm2 > 1e-12 else np.zeros(len(pts))
+            foot = a[:2] + s[:, None] * d
+            xt.append(np.hypot(*(pts[:, :2] - foot).T))
+            dz.append(np.abs(pts[:, 2] - (a[2] + s * (b[2] - a[2]))))
+        if k not in reached:
+            break
+        a, t0 = b, reached[k]
+    if xt:
+        e, z = np.concatenate(xt), np.concatenate(dz)
+        out = {"cross_track_rms_m": round(float(np.sqrt(np.mean(e * e))), 3),
+               "cross_track_max_m": round(float(e.max()), 3),
+               "depth_rms_m": round(float(np.sqrt(np.mean(z * z))), 3), "depth_max_m": round(float(z.max()), 3)}
+    return out
+
+
+def verdict(s: dict, ended: str | None = None) -> tuple[bool, str]:
+    """Success and a one-line reason for a run's ``summarize`` result: every check true (waypoints in order, within
+    the circle of acceptance and depth tolerance, station keeping held, thrust and pitch limits). ``ended`` is how
+    the flight stopped when it was not completed ("timeout", "non-finite state", ...): it is the reason then."""
+    failed = [name for name, ok in s["checks"].items() if not ok]
+    if ended and ended != "complete":
+        if ended == "timeout":
+            got = sum(1 for w in s["waypoints"] if w["time_s"] is not None)
+            return False, (f"timeout: waypoint {got + 1}/{len(s['waypoints'])} not reached"
+                           if got < len(s["waypoints"]) else "timeout during station keeping")
+        return False, ended
+    if failed:
+        return False, ", ".join(failed)
+    return True, "ok"

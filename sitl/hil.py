@@ -44,7 +44,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["HilConfig", "HilCounters", "HilServer", "LinkError", "open_link", "UdpLink", "SerialLink",
            "STATE_LOG_DTYPE", "read_state_log", "physics_substeps", "DEFAULT_LISTEN", "SYSTEM_ID",
-           "COMPONENT_ID", "PEER_SILENCE_S"]
+           "COMPONENT_ID", "PEER_SILENCE_S", "odometry_quaternion"]
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:4560"
 SYSTEM_ID = 1                                   # the plant is part of vehicle 1 ...
@@ -151,6 +151,18 @@ def physics_substeps(rate_hz: float, substeps: int = 0) -> tuple[int, int, float
         raise ValueError(f"--substeps {substeps}: the physics step {dt_s * 1e3:g} ms exceeds 10 ms at "
                          f"{rate_hz:g} Hz")
     return period_us, substeps, dt_s
+
+
+def odometry_quaternion(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """ODOMETRY's q = (w, x, y, z), body -> NED, from the plant's zyx Euler angles (rad), in float64.
+
+    The HIL server sends it as float32; an in-process flight (``gcs.campaign``) rounds the same numbers.
+    """
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
 
 
 def read_state_log(path: str) -> np.ndarray:
@@ -300,10 +312,13 @@ class HilServer:
     config : ``HilConfig``
     x0 : initial state (12,), ``[u v w p q r x y z phi theta psi]``; None -> at rest at the origin
     sim : an integrator (``sitl.integrate.Rk4``-like: ``step(thrust_n)``, ``x``); None -> ``Rk4(auv, dt_s, x0)``
+    perturb : ``sitl.perturb.PlantPerturbation`` applied once per control period in lockstep (current, thruster
+        efficiency and failure); None (default) is the nominal plant
     """
 
-    def __init__(self, auv, link, config: HilConfig | None = None, x0=None, sim=None):
+    def __init__(self, auv, link, config: HilConfig | None = None, x0=None, sim=None, perturb=None):
         self.auv = auv
+        self.perturb = perturb
         self.link = link
         self.cfg = cfg = config or HilConfig()
         self.period_us, self.substeps, self.dt_s = physics_substeps(cfg.rate_hz, cfg.substeps)
@@ -437,6 +452,8 @@ class HilServer:
             return False
         self._apply_command(c0, c1, c2, c3, mode)
         sim, thrust = self.sim, self._thrust
+        if self.perturb is not None:
+            self.perturb.apply(self.t_us * 1e-6, self.period_us * 1e-6, self.auv, thrust)
         i = self.substeps
         while i:                          # thrust held over the control period (zero-order hold)
             sim.step(thrust)
@@ -586,18 +603,11 @@ class HilServer:
     def _send_state(self) -> None:
         """ODOMETRY for state(t_k): LOCAL_NED pose, body FRD velocities and rates, time_usec = t_k."""
         x = self.sim.x
-        phi, theta, psi = x.item(9), x.item(10), x.item(11)
-        cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
-        cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
-        cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+        qw, qx, qy, qz = odometry_quaternion(x.item(9), x.item(10), x.item(11))   # zyx Euler -> body->NED
         odo = self._odo
         try:
             _ODO_HEAD.pack_into(odo.frame, PAYLOAD_OFFSET, self.t_us, x.item(6), x.item(7), x.item(8),
-                                cr * cp * cy + sr * sp * sy,        # q = (w, x, y, z), zyx Euler -> body->NED
-                                sr * cp * cy - cr * sp * sy,
-                                cr * sp * cy + sr * cp * sy,
-                                cr * cp * sy - sr * sp * cy,
-                                x.item(0), x.item(1), x.item(2), x.item(3), x.item(4), x.item(5))
+                                qw, qx, qy, qz, x.item(0), x.item(1), x.item(2), x.item(3), x.item(4), x.item(5))
         except (OverflowError, struct.error):
             raise RuntimeError(f"plant state diverged at t={self.t_s:.3f} s: {x.tolist()}") from None
         mav = self._mav

@@ -137,7 +137,7 @@ class DoubleHullAuv:
         if not (math.isfinite(vn) and math.isfinite(ve) and math.isfinite(vd)):
             raise ValueError(f"current must be finite, got {value!r}")
         self._current = (vn, ve, vd)
-        self._rates = self._build_rates()
+        self._rates.set_current(vn, ve, vd)      # the closure's own cells: no rebuild, the next evaluation sees it
 
     def set_current(self, vn: float, ve: float, vd: float = 0.0) -> None:
         """Set the constant ocean current, m/s in NED."""
@@ -286,6 +286,13 @@ class DoubleHullAuv:
         has_current = vcn != 0.0 or vce != 0.0 or vcd != 0.0
         cos, sin, fabs = math.cos, math.sin, math.fabs
 
+        def set_current(vn: float, ve: float, vd: float) -> None:
+            """A new constant NED current for the following evaluations (a time-varying current is set once per
+            control period, sitl.perturb); zero takes the no-current branch again, bit for bit the nominal plant."""
+            nonlocal vcn, vce, vcd, has_current
+            vcn, vce, vcd = vn, ve, vd
+            has_current = vn != 0.0 or ve != 0.0 or vd != 0.0
+
         def rates(u, v, w, p, q, r, z, phi, theta, psi, X, Y, Z, K, Mm, N):
             cph, sph = cos(phi), sin(phi)
             cth, sth = cos(theta), sin(theta)
@@ -368,4 +375,5 @@ class DoubleHullAuv:
             return (du, dv, dw, dp, dq, dr, dxn, dye, dzd,
                     p + qs_rc * sth / cth, q * cph - r * sph, qs_rc / cth)
 
+        rates.set_current = set_current
         return rates

@@ -38,7 +38,7 @@ from ..topics import FAILSAFE_FAULT, FAILSAFE_PLANT
 from .mavframe import PAYLOAD_OFFSET, Framer, FrameWriter
 from .urls import DEFAULT_SIM_URL, LinkOpenError, check_url
 
-__all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL"]
+__all__ = ["SimLink", "LinkOpenError", "open_connection", "check_url", "DEFAULT_SIM_URL", "write_state"]
 
 
 _ODO_ID = mavlink.MAVLINK_MSG_ID_ODOMETRY                     # 331
@@ -52,6 +52,33 @@ _HIL_MODE_OFFSET = PAYLOAD_OFFSET + 8 + 8 + 16 * 4             # mode, the last 
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED                    # 128
 _CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED            # 1
 _LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP       # 1
+
+
+def write_state(st, t_us: int, x: float, y: float, z: float, qw: float, qx: float, qy: float, qz: float,
+                u: float, v: float, w: float, p: float, q: float, r: float, n2: float) -> None:
+    """An accepted ODOMETRY into ``VehicleState`` ``st``: the quaternion (squared norm ``n2``) normalized and turned
+    into zyx Euler angles, the rest copied; ``valid`` set. Also the in-process flight's path (``gcs.campaign``)."""
+    inv = 1.0 / math.sqrt(n2)
+    qw *= inv
+    qx *= inv
+    qy *= inv
+    qz *= inv
+    st.time_us = t_us
+    st.x = x
+    st.y = y
+    st.z = z
+    # Euler zyx from q = (w, x, y, z), body -> NED (docs/architecture.md)
+    st.phi = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (qw * qy - qz * qx)
+    st.theta = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    st.psi = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    st.u = u
+    st.v = v
+    st.w = w
+    st.p = p
+    st.q = q
+    st.r = r
+    st.valid = True
 
 
 def open_connection(url: str, sysid: int, compid: int, what: str = "link"):
@@ -197,28 +224,7 @@ class SimLink:
             if self.on_reset is not None:
                 self.on_reset(t_us * 1e-6)
             self.notify(mavlink.MAV_SEVERITY_WARNING, f"plant time went back to {t_us * 1e-6:.3f} s: reset")
-        inv = 1.0 / math.sqrt(n2)
-        qw *= inv
-        qx *= inv
-        qy *= inv
-        qz *= inv
-        st = self.core.state
-        st.time_us = t_us
-        st.x = x
-        st.y = y
-        st.z = z
-        # Euler zyx from q = (w, x, y, z), body -> NED (docs/architecture.md)
-        st.phi = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-        s = 2.0 * (qw * qy - qz * qx)
-        st.theta = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
-        st.psi = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        st.u = u
-        st.v = v
-        st.w = w
-        st.p = p
-        st.q = q
-        st.r = r
-        st.valid = True
+        write_state(self.core.state, t_us, x, y, z, qw, qx, qy, qz, u, v, w, p, q, r, n2)
         self.stamp_us = t_us
         health.plant_rx += 1
         if not health.plant_ok:
