@@ -196,8 +196,9 @@ def _line_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.abs((points[:, 0] - a[0]) * d[1] - (points[:, 1] - a[1]) * d[0]) / norm
 
 
-def summarize(fl: Flight) -> dict:
-    """The summary.json entry of one run (see module docstring)."""
+def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
+    """The summary.json entry of one run (see module docstring); ``station_keep_s`` is the station keeping the
+    ``station_keeping`` check asks for (default ``LIMITS["station_keeping_s"]``, the paper's 60 s)."""
     n = len(fl.waypoints)
     start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
     reached = {seq: t for seq, t in fl.reached}
@@ -258,7 +259,7 @@ def summarize(fl: Flight) -> dict:
         "params": {k: fl.params[k] for k in ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_KU", "WP_KS",
                                              "SK_RADIUS", "SK_HYST") if k in fl.params},
     }
-    out["checks"] = _checks(out, order, n)
+    out["checks"] = _checks(out, order, n, LIMITS["station_keeping_s"] if station_keep_s is None else station_keep_s)
     return out
 
 
@@ -290,7 +291,7 @@ def _loop(fl: Flight, start: float, end: float) -> dict:
     return loop
 
 
-def _checks(s: dict, order: list, n: int) -> dict:
+def _checks(s: dict, order: list, n: int, station_keep_s: float) -> dict:
     wps = s["waypoints"]
     sk = s["station_keeping"]
     return {
@@ -299,7 +300,7 @@ def _checks(s: dict, order: list, n: int) -> dict:
                           for w in wps),
         "within_depth_tol": all(w["depth_error_m"] is not None and w["depth_error_m"] < LIMITS["depth_tol_m"]
                                 for w in wps),
-        "station_keeping": sk["duration_s"] is not None and sk["duration_s"] >= LIMITS["station_keeping_s"] - 0.1
+        "station_keeping": sk["duration_s"] is not None and sk["duration_s"] >= station_keep_s - 0.1
         and sk["max_radius_m"] <= sk["neighbourhood_m"] + _TOL,
         "thrust_limits": s["max_thrust_n"] is not None and s["max_thrust_n"] <= LIMITS["thrust_max_n"] + _TOL
         and s["min_thrust_n"] >= LIMITS["thrust_min_n"] - _TOL,

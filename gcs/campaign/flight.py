@@ -77,6 +77,7 @@ class FlightSetup:
     timeout_s: float | None = None       # vehicle s from the start; None: gcs.run.default_timeout_s
     max_time_s: float | None = None      # fly exactly this long (ignores completion and time-out)
     local: bool = False                  # send the waypoints in MAV_FRAME_LOCAL_NED (auv-sim --local)
+    wall_limit_s: float = math.inf       # give up (end "hang") after this much wall time
     label: str = "inprocess"
 
 
@@ -92,6 +93,7 @@ class FlightResult:
     thrust_integral_ns: float   # integral over the run of the sum of |delivered thrust|, N s
     waypoints: list             # the autopilot's waypoints (north, east, depth, radius, hold)
     params: dict                # the autopilot parameter values of SUMMARY_PARAMS
+    max_abs_roll_deg: float     # largest |roll| the autopilot saw
 
     @property
     def realtime_factor(self) -> float:
@@ -157,7 +159,7 @@ def fly(setup: FlightSetup) -> FlightResult:
     cap = timeout_k + 2
     t_us = np.zeros(cap, dtype=np.int64)
     states = np.zeros((cap, 12))
-    seen = np.zeros((cap, 8))      # x y z theta (as the autopilot saw them), autopilot thrust 0..3 (N)
+    seen = np.zeros((cap, 9))      # x y z theta (as the autopilot saw them), autopilot thrust 0..3 (N), phi
     states[0] = sim.x
     n_wp = len(wps)
     reached: list = []
@@ -181,6 +183,7 @@ def fly(setup: FlightSetup) -> FlightResult:
     impulse = 0.0
     end = "timeout"
     k = 0
+    wall_limit = setup.wall_limit_s
     wall0 = time.perf_counter()
     while True:
         tk = k * period_us
@@ -212,6 +215,7 @@ def fly(setup: FlightSetup) -> FlightResult:
         row[5] = tn.item(1)
         row[6] = tn.item(2)
         row[7] = tn.item(3)
+        row[8] = state.phi
         if (status.sat_pos_1 or status.sat_neg_1 or status.sat_pos_3 or status.sat_neg_3 or status.sat_pos_5
                 or status.sat_neg_5 or status.sat_pos_6 or status.sat_neg_6):
             sat_ticks += 1
@@ -256,8 +260,12 @@ def fly(setup: FlightSetup) -> FlightResult:
             i -= 1
         k += 1
         states[k] = x
+        if not k & 1023 and time.perf_counter() - wall0 > wall_limit:
+            end = "hang: wall-time limit"
+            t_us[k] = k * period_us
+            break
     wall = time.perf_counter() - wall0
-    n = k + 1 if end != "non-finite state" else k
+    n = k + 1 if end in ("complete", "timeout", "max_time") else k     # ticks the autopilot judged
     t_s = t_us[:n] * 1e-6
     params = {name: table.get(name) for name in SUMMARY_PARAMS}
     fl = Flight(path=setup.label, vehicle_sysid=1)
@@ -274,7 +282,7 @@ def fly(setup: FlightSetup) -> FlightResult:
     fl.reached = reached
     fl.params = dict(params)
     fl.end_s = float(t_s[-1]) if n else 0.0
-    last = k if end != "non-finite state" else k
-    return FlightResult(t_us=t_us[:last + 1].copy(), states=states[:last + 1].copy(), flight=fl, end=end, ticks=n,
+    return FlightResult(t_us=t_us[:k + 1].copy(), states=states[:k + 1].copy(), flight=fl, end=end, ticks=n,
                         wall_s=wall, saturated_ticks=sat_ticks, thrust_integral_ns=impulse,
-                        waypoints=fl.waypoints, params=params)
+                        waypoints=fl.waypoints, params=params,
+                        max_abs_roll_deg=float(np.degrees(np.abs(seen[:n, 8]).max())) if n else math.nan)

@@ -1,0 +1,1 @@
+"""The campaigns shipped with the package (``auv-campaign run NAME``)."""
