@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--json] [--quick]``.
+"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--campaign] [--json] [--quick]``.
 
 Prints figures, asserts nothing. With no part flag every part runs.
 
@@ -452,13 +452,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = _Parser(prog="python -m firmware_py.bench", description="Benchmarks of the autopilot (figures only).")
     for part in PARTS:
         ap.add_argument(f"--{part}", action="store_true", help=f"run the {part} part")
+    ap.add_argument("--campaign", action="store_true", help="in-process flight and campaign figures "
+                    "(firmware_py.bench_campaign; not part of the default set)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--quick", action="store_true", help="every part briefly")
     ap.add_argument("--steps", type=int, default=None, help="core steps per variant (default 100000)")
     args = ap.parse_args(argv)
     if args.steps is not None and args.steps < 1000:
         ap.error(f"--steps {args.steps}: at least 1000")
-    parts = [p for p in PARTS if getattr(args, p)] or list(PARTS)
+    parts = [p for p in PARTS if getattr(args, p)] or ([] if args.campaign else list(PARTS))
     res: dict = {}
     text = []
     targets: list = []
@@ -477,6 +479,11 @@ def main(argv: list[str] | None = None) -> int:
         res.update(loop)
         targets += bench_loop.targets(loop)
         text.append(bench_loop.format_table(loop))
+    if args.campaign:
+        from firmware_py import bench_campaign
+        res["campaign"] = bench_campaign.run(quick=args.quick)
+        targets += bench_campaign.targets(res["campaign"])
+        text.append(bench_campaign.format_table(res["campaign"]))
     res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
     print(json.dumps(res, indent=1) if args.json else "\n\n".join(text))
     return 0
