@@ -136,3 +136,20 @@ def test_allocation_law_reduces_overshoot(sim):
         assert b is not None and z is not None and b < z, (ctl, b, z)
         assert s[f"{ctl}_beta0"]["params"]["ALLOC_BETA"] == 0.0 and s[ctl]["params"]["ALLOC_BETA"] > 0.0
     assert s["conclusions"]["pid_beta_reduces_overshoot"] and s["conclusions"]["lqr_beta_reduces_overshoot"]
+
+
+@pytest.mark.parametrize("ctl", ["pid", "lqr"])
+def test_in_process_flight_is_judged_like_auv_sim(sim, ctl):
+    """The campaign's in-process flight, judged by the same gcs.summary functions from what its autopilot saw,
+    gives auv-sim's figures (auv-sim's vehicle idles at rest before MISSION_START and samples ATTITUDE at a lower
+    rate, hence the small tolerances)."""
+    from gcs.campaign.flight import FlightSetup, fly
+    from gcs.summary import summarize, verdict
+    r = fly(FlightSetup(load_mission(table1_path()), controller=ctl))
+    s, ref = summarize(r.flight), sim["summary"][ctl]
+    assert verdict(s, r.end) == (True, "ok") and all(ref["checks"].values())
+    assert s["mission_time_s"] == pytest.approx(ref["mission_time_s"], abs=0.05)
+    assert [w["time_s"] for w in s["waypoints"]] == pytest.approx([w["time_s"] for w in ref["waypoints"]], abs=0.05)
+    assert s["overshoot_m"] == pytest.approx(ref["overshoot_m"], abs=0.02)
+    assert s["station_keeping"]["max_radius_m"] == pytest.approx(ref["station_keeping"]["max_radius_m"], abs=0.05)
+    assert s["max_abs_pitch_deg"] >= ref["max_abs_pitch_deg"] - 0.05      # every tick vs ATTITUDE's samples
