@@ -14,7 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
-from gcs.cli import Parser, Terminated, UsageError, on_term
+from auv_common.cli import Parser, Terminated, UsageError, on_term
 
 __all__ = ["main", "build_parser", "run_campaign"]
 

@@ -2,7 +2,7 @@
 
 The same objects the two processes run, in the same order, with the same numbers the HIL link carries:
 
-- the autopilot: ``AutopilotCore`` built as ``firmware_py/__main__.py`` builds it (packaged gains, the default
+- the autopilot: ``AutopilotCore`` built as ``firmware_py/runtime/main.py`` builds it (packaged gains, the default
   parameter table with the process and link parameters declared, ``--param`` values, ``LOOP_RATE``, ``CTL_TYPE``),
   the mission decoded by the autopilot's own ``MissionStore`` from the MISSION_ITEM_INT fields the ground station
   sends (``gcs.client.to_wire``: integer lat/lon, float32 z and params), armed and in AUTO before the first state;
@@ -31,15 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import gcs  # noqa: F401  (MAVLINK20 before pymavlink)
-from firmware_py.core import AutopilotCore, Waypoint
-from firmware_py.clock import LockstepClock
-from firmware_py.gains import load_gains
+from firmware_py.flight.core import AutopilotCore, Waypoint
+from firmware_py.runtime.clock import LockstepClock
+from firmware_py.config.gains import load_gains
 from firmware_py.hal.sim import write_state
 from firmware_py.link.gcs import declare_link_params
 from firmware_py.mission.store import MissionStore
-from firmware_py.modes import Mode
-from firmware_py.params import build_default_table
-from firmware_py.process_params import declare_process_params
+from firmware_py.flight.modes import Mode
+from firmware_py.config.params import build_default_table
+from firmware_py.config.process_params import declare_process_params
 from gcs.client import to_wire
 from gcs.missions.model import Home, Mission
 from gcs.run import default_timeout_s

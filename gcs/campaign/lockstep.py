@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import gcs  # noqa: F401
-from firmware_py.child import ChildProcess
+from auv_common.child import ChildProcess
 from gcs.client import VehicleClient
 from gcs.missions.model import Home, Mission
 from pymavlink import mavutil

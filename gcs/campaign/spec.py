@@ -403,8 +403,8 @@ def load_spec(name_or_path: str, runs: int | None = None, seed: int | None = Non
     if not isinstance(ctl, list) or not ctl or any(c not in CONTROLLERS for c in ctl) or len(set(ctl)) != len(ctl):
         err("controllers", f"expected a list of pid and/or lqr (or \"both\"), got {data.get('controllers')!r}")
 
-    from firmware_py.params import ParamError, build_default_table
-    from firmware_py.gains import load_gains
+    from firmware_py.config.params import ParamError, build_default_table
+    from firmware_py.config.gains import load_gains
     table = build_default_table(load_gains(None))
 
     def param_set(key, d):
