@@ -59,10 +59,10 @@ def run(quick: bool = False) -> dict:
     mission = load_mission(table1_path())
     fly(FlightSetup(mission, max_time_s=5.0))                     # warm up (imports, caches)
     r = fly(FlightSetup(mission, controller="pid"))
-    sim_s = r.t_us[-1] * 1e-6
+    sim_s = float(r.t_us[-1]) * 1e-6
     out["inprocess_flight_sim_s"] = round(sim_s, 2)
     out["inprocess_flight_wall_s"] = round(r.wall_s, 3)
-    out["inprocess_realtime_factor"] = round(r.realtime_factor, 1)
+    out["inprocess_realtime_factor"] = round(float(r.realtime_factor), 1)
     out["inprocess_us_per_tick"] = round(r.wall_s / r.ticks * 1e6, 1)
     with tempfile.TemporaryDirectory(prefix="auv-bench-") as d:
         log, wall = fly_lockstep(mission, "pid", sim_s, Path(d))
@@ -116,7 +116,7 @@ def targets(f: dict) -> list[tuple[str, bool, object]]:
     if f.get("dask_speedup_2") is not None:
         t.append(("Dask LocalCluster: 2 workers >= 1.7x one worker", f["dask_speedup_2"] >= 1.7, f["dask_speedup_2"]))
         t.append(("Dask overhead over the pool < 10 %", f["dask_overhead"] < 0.10, f["dask_overhead"]))
-    return t
+    return [(name, bool(met), fig) for name, met, fig in t]
 
 
 def format_table(f: dict) -> str:

@@ -280,17 +280,22 @@ def plot_all(rows: list[dict], tracks: list[dict], spec, out: Path, summary: dic
     wps = np.asarray(mission.local_points(), float)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5))
     colours = {lab: f"C{i}" for i, lab in enumerate(labels)}
+    ends = []
     for tr in tracks:
         if tr["mission"] != name or not tr["xyz"]:
             continue
         xyz = np.asarray(tr["xyz"], float)
-        c = colours.get(tr["label"], "k") if tr["success"] else "red"
+        c = colours.get(tr["label"], "k")
         a1.plot(xyz[:, 1], xyz[:, 0], color=c, lw=0.4, alpha=0.35)
         a2.plot(np.arange(len(xyz)) * 0.02 * 25, xyz[:, 2], color=c, lw=0.4, alpha=0.35)
+        if not tr["success"]:
+            ends.append(xyz[-1])
     a1.plot(wps[:, 1], wps[:, 0], "ks--", ms=6, lw=1, label="waypoints")
     for lab in labels:
         a1.plot([], [], color=colours[lab], label=lab)
-    a1.plot([], [], color="red", label="failed")
+    if ends:
+        e = np.asarray(ends)
+        a1.plot(e[:, 1], e[:, 0], "kx", ms=3, alpha=0.6, label="end of a failed run")
     a1.set_xlabel("east (m)")
     a1.set_ylabel("north (m)")
     a1.set_aspect("equal", adjustable="datalim")
