@@ -1,4 +1,5 @@
-"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--signing] [--json] [--quick]``.
+"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--signing] [--campaign]
+[--json] [--quick]``.
 
 Prints figures, asserts nothing. With no part flag every part runs.
 
@@ -449,13 +450,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = Parser(prog="python -m firmware_py.bench", description="Benchmarks of the autopilot (figures only).")
     for part in PARTS:
         ap.add_argument(f"--{part}", action="store_true", help=f"run the {part} part")
+    ap.add_argument("--campaign", action="store_true", help="in-process flight and campaign figures "
+                    "(firmware_py.bench.campaign; not part of the default set)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--quick", action="store_true", help="every part briefly")
     ap.add_argument("--steps", type=int, default=None, help="core steps per variant (default 100000)")
     args = parse(ap, argv)
     if args.steps is not None and args.steps < 1000:
         raise SystemExit(fail(ap.prog, f"--steps {args.steps}: at least 1000"))
-    parts = [p for p in PARTS if getattr(args, p)] or list(PARTS)
+    parts = [p for p in PARTS if getattr(args, p)] or ([] if args.campaign else list(PARTS))
     res: dict = {}
     text = []
     targets: list = []
@@ -478,6 +481,11 @@ def main(argv: list[str] | None = None) -> int:
         from firmware_py.bench import signing as bench_signing
         res["signing"] = bench_signing.run(quick=args.quick)
         text.append(bench_signing.format_table(res["signing"]))
+    if args.campaign:
+        from firmware_py.bench import campaign as bench_campaign
+        res["campaign"] = bench_campaign.run(quick=args.quick)
+        targets += bench_campaign.targets(res["campaign"])
+        text.append(bench_campaign.format_table(res["campaign"]))
     res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
     print(json.dumps(res, indent=1) if args.json else "\n\n".join(text))
     return 0
