@@ -284,8 +284,12 @@ def _loop(fl: Flight, start: float, end: float) -> dict:
     loop = {"rate_hz": rate, "realtime_factor": factor}
     for key, names in LOOP_NAMES.items():
         stamped = next((fl.loop[nm] for nm in names if nm in fl.loop), None) or []
-        # the values sent while the mission flew (before it the lockstep loop idles and reports 0 Hz)
-        vals = [v for tv, v in stamped if start - 1e-9 <= tv <= end + 1e-9] or [v for _, v in stamped]
+        # the values sent while the mission flew. The figure covers the last wall second, and before the
+        # mission the lockstep loop idles and reports 0 Hz; at 100x real time a whole mission is 2-3 wall
+        # seconds, so that stale 0 can fill most of its samples: a 0 sent while ticks flow is not a rate
+        flown = [v for tv, v in stamped if start - 1e-9 <= tv <= end + 1e-9]
+        vals = [v for v in flown if v > 0.0] if key == "ticks_per_wall_s" else flown
+        vals = vals or flown or [v for _, v in stamped]
         if not vals:
             loop[key] = None
         elif key == "ticks_per_wall_s":

@@ -233,7 +233,8 @@ def test_loop_rate_is_judged_over_the_mission_not_the_idle_start():
     fl = Flight(path="x")
     fl.t = np.arange(0.0, 30.0, 0.02)
     fl.t_wall = fl.t / 100.0
-    fl.loop = {"LOOP_HZ": [(0.5, 0.0), (1.5, 0.0), (2.5, 0.0), (3.5, 0.0), (10.0, 5000.0), (20.0, 5000.0)]}
+    fl.loop = {"LOOP_HZ": [(0.5, 0.0), (1.5, 0.0), (2.5, 0.0), (3.5, 0.0), (6.0, 0.0), (7.0, 0.0), (8.0, 0.0),
+                           (10.0, 5000.0), (20.0, 5000.0)]}
     loop = _loop(fl, 5.0, 25.0)
     assert loop["ticks_per_wall_s"] == 5000.0
     assert loop["realtime_factor"] == pytest.approx(100.0, rel=1e-3)
