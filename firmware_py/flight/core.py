@@ -75,11 +75,8 @@ class AutopilotCore:
         self.pid = PidController()
         self.lqr = LqrController(gains.lqr_lon, gains.lqr_lat)
         self.alloc = Allocator()
-        self._ctl = self.pid
-        self._ctl_update = self.pid.update
-        self._ctl_integrate = self.pid.integrate
-        self._guidance_update = self.guidance.update
-        self._allocate = self.alloc.allocate
+        self._ctl = self.pid             # the active controller; the step calls self._ctl.update (a method
+                                         # looked up at the call site is cheaper than a stored bound method)
         self.controller = "pid"
         self.mode = Mode.MANUAL
         self.armed = False
@@ -198,8 +195,6 @@ class AutopilotCore:
         else:
             new.reset()
         self._ctl = new
-        self._ctl_update = new.update          # bound once here, called in the step
-        self._ctl_integrate = new.integrate
         self.controller = name
 
     def reset(self) -> None:
@@ -309,7 +304,8 @@ class AutopilotCore:
     def step(self, dt_s: float) -> None:
         """One control step for ``core.state`` (allocation-free). dt_s: time since the last step, s."""
         st = self.state
-        self.out.time_us = st.time_us
+        out = self.out
+        out.time_us = st.time_us
         if not self.armed or not st.valid:
             self._stop()
             return
@@ -328,9 +324,11 @@ class AutopilotCore:
             self._stop()
             return
         sp = self.setpoint
-        self._guidance_update(st, sp, dt_s, self.pilot)            # the sticks: STABILIZE, ALT_HOLD
         w = self.wrench
-        self._ctl_update(st, sp, w)
+        # guidance's update for its mode, bound on the slow path (Guidance._bind_run); the sticks: STABILIZE, ALT_HOLD
+        self.guidance.run(st, sp, dt_s, self.pilot)
+        ctl = self._ctl
+        ctl.update(st, sp, w)
         s = w.tau1 + w.tau3 + w.tau5 + w.tau6
         if s - s != 0.0:
             self.fault = True
@@ -339,6 +337,6 @@ class AutopilotCore:
             return
         self.fault = False
         status = self.status
-        self._allocate(w, status, self.out)
-        self._ctl_integrate(status, dt_s)
+        self.alloc.allocate(w, status, out)
+        ctl.integrate(status, dt_s)
         self._active = True

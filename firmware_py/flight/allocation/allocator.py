@@ -93,33 +93,34 @@ class Allocator:
     def allocate(self, w: WrenchSetpoint, status: AllocatorStatus, out: ThrusterSetpoint) -> None:
         """Thrusts for the demand ``w`` into ``out``, achieved modes and saturation flags into ``status``."""
         hi = self.fwd
-        lo = -self.rev
-        b = self.b
-        a = self.a
+        rev = self.rev
+        lo = -rev
+        b2 = 2.0 * self.b                 # the arms doubled, once: N = b (T0 - T1) = 2 b d, M = 2 a d
+        a2 = 2.0 * self.a
         tau6 = w.tau6
         gain = exp_law(1.0, tau6, self.beta)                   # eq. (27): tau1' = gain tau1
         c_in = 0.5 * (w.tau1 * gain)
         # horizontal pair: X = T0 + T1, N = b (T0 - T1); a limit that cut a mode shows as output != input
-        d_in = tau6 / (2.0 * b)
+        d_in = tau6 / b2
         d = mix_diff(d_in, lo, hi)
         c = mix_common(c_in, d, lo, hi)
         t0 = c + d
         t1 = c - d
         status.tau1 = 2.0 * c
-        status.tau6 = 2.0 * b * d
+        status.tau6 = b2 * d
         status.sat_pos_6 = d < d_in
         status.sat_neg_6 = d > d_in
         status.sat_pos_1 = c < c_in
         status.sat_neg_1 = c > c_in
         # vertical pair: Z = T2 + T3, M = a (T3 - T2)
         c_in = 0.5 * w.tau3
-        d_in = w.tau5 / (2.0 * a)
+        d_in = w.tau5 / a2
         d = mix_diff(d_in, lo, hi)
         c = mix_common(c_in, d, lo, hi)
         t2 = c - d
         t3 = c + d
         status.tau3 = 2.0 * c
-        status.tau5 = 2.0 * a * d
+        status.tau5 = a2 * d
         status.sat_pos_5 = d < d_in
         status.sat_neg_5 = d > d_in
         status.sat_pos_3 = c < c_in
@@ -133,7 +134,6 @@ class Allocator:
         th[1] = t1
         th[2] = t2
         th[3] = t3
-        rev = self.rev
         cmd[0] = t0 / hi if t0 >= 0.0 else t0 / rev
         cmd[1] = t1 / hi if t1 >= 0.0 else t1 / rev
         cmd[2] = t2 / hi if t2 >= 0.0 else t2 / rev

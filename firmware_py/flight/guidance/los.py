@@ -148,8 +148,18 @@ class Guidance:
         self.piloted = False         # G_DEPTH / G_ATTITUDE take the pilot's sticks (ALT_HOLD, STABILIZE)
         self.yawing = False          # the yaw stick was off neutral last step
         self.climbing = False        # the heave stick was off neutral last step
+        self.run = self.update       # this mode's update, bound by _bind_run (see there)
 
     # ----- slow path -----
+    def _bind_run(self) -> None:
+        """Bind ``run``, the update for the current mode: called wherever ``mode`` or ``n`` changes.
+
+        ``run(st, sp, dt_s, pilot)`` has the arguments and the effect of ``update``; in G_MISSION (the mode the
+        vehicle spends its time in) it is ``_mission`` itself, which saves the step one dispatch layer (a call
+        and two tests, about 0.1 us). The core calls ``run``; ``update`` stays the public entry.
+        """
+        self.run = self._mission if self.mode == G_MISSION and self.n > 0 else self.update
+
     def set_mission(self, items: Sequence[Sequence[float]]) -> None:
         """Copy ``(x, y, z, radius_m, hold_s)`` items into storage; sequencing restarts at index 0."""
         if len(items) > MAX_WAYPOINTS:
@@ -160,6 +170,7 @@ class Guidance:
                 raise ValueError(f"mission item {i}: non-finite value or negative radius/hold")
             self._wx[i], self._wy[i], self._wz[i], self._wr[i], self._wh[i] = x, y, z, r, h
         self.n = len(items)
+        self._bind_run()
         self.set_current(0)
 
     def item(self, i: int) -> tuple[float, float, float, float, float]:
@@ -180,12 +191,14 @@ class Guidance:
         """Enter G_MISSION; the active leg starts at the vehicle's position."""
         self.mode = G_MISSION
         self.piloted = False
+        self._bind_run()
         self._set_leg(st.x, st.y)
 
     def start_hold(self, st: VehicleState, x: float, y: float, z: float, radius_m: float = 0.0) -> None:
         """Enter G_HOLD: station keeping about (x, y, z), heading held at the current one."""
         self.mode = G_HOLD
         self.piloted = False
+        self._bind_run()
         self.tx, self.ty, self.tz = float(x), float(y), float(z)
         self.hold_radius = float(radius_m)
         self.leg_x0 = st.x
@@ -197,6 +210,7 @@ class Guidance:
     def start_depth(self, st: VehicleState, z: float, piloted: bool = False) -> None:
         """Enter G_DEPTH: hold the current heading and depth z, no surge; ``piloted``: the sticks move them."""
         self.mode = G_DEPTH
+        self._bind_run()
         self.tz = float(z)
         self.psi_hold = st.psi
         self._pilot_start(piloted)
@@ -204,12 +218,14 @@ class Guidance:
     def start_attitude(self, st: VehicleState) -> None:
         """Enter G_ATTITUDE (STABILIZE): hold the current heading, pitch level; the yaw and surge sticks act."""
         self.mode = G_ATTITUDE
+        self._bind_run()
         self.psi_hold = st.psi
         self._pilot_start(True)
 
     def idle(self) -> None:
         self.mode = G_IDLE
         self.piloted = False
+        self._bind_run()
 
     def _pilot_start(self, piloted: bool) -> None:
         self.piloted = bool(piloted)
@@ -301,7 +317,8 @@ class Guidance:
             z = st.z + z_dot * self.stop_s
             self.tz = z if z > 0.0 else 0.0
 
-    def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
+    def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None = None) -> None:
+        """G_MISSION's update (``run`` in that mode; the sticks are not read)."""
         i = self.seq
         x = st.x
         y = st.y
