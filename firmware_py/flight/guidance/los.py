@@ -106,6 +106,12 @@ class Guidance:
     The acceptance event: ``reached_count`` grows by one and ``last_reached_seq`` is set the step a waypoint
     is accepted (eq. 6); ``complete`` turns True when the last one is.
     """
+    # Slots: with more than 30 attributes an instance dict leaves CPython's shared-key fast path (every
+    # self.x in the step then costs 1-2 ns more); slots keep attribute access on the fast path.
+    __slots__ = ("_wx", "_wy", "_wz", "_wr", "_wh", "n", "k_u", "k_s", "radius_default", "depth_tol", "theta_max",
+                 "sk_radius", "sk_hyst", "sk_brake", "z_leash", "psi_leash", "stop_s", "mode", "seq", "complete",
+                 "reached_count", "last_reached_seq", "holding", "hold_left_s", "inside", "psi_hold", "leg_x0",
+                 "leg_y0", "leg_ux", "leg_uy", "tx", "ty", "tz", "hold_radius", "piloted", "yawing", "climbing", "run")
 
     def __init__(self) -> None:
         n = MAX_WAYPOINTS
