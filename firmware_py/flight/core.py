@@ -325,8 +325,7 @@ class AutopilotCore:
             return
         sp = self.setpoint
         w = self.wrench
-        # guidance's update for its mode, bound on the slow path (Guidance._bind_run); the sticks: STABILIZE, ALT_HOLD
-        self.guidance.run(st, sp, dt_s, self.pilot)
+        self.guidance.update(st, sp, dt_s, self.pilot)            # the sticks: STABILIZE, ALT_HOLD
         ctl = self._ctl
         ctl.update(st, sp, w)
         s = w.tau1 + w.tau3 + w.tau5 + w.tau6

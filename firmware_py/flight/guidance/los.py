@@ -111,7 +111,7 @@ class Guidance:
     __slots__ = ("_wx", "_wy", "_wz", "_wr", "_wh", "n", "k_u", "k_s", "radius_default", "depth_tol", "theta_max",
                  "sk_radius", "sk_hyst", "sk_brake", "z_leash", "psi_leash", "stop_s", "mode", "seq", "complete",
                  "reached_count", "last_reached_seq", "holding", "hold_left_s", "inside", "psi_hold", "leg_x0",
-                 "leg_y0", "leg_ux", "leg_uy", "tx", "ty", "tz", "hold_radius", "piloted", "yawing", "climbing", "run")
+                 "leg_y0", "leg_ux", "leg_uy", "tx", "ty", "tz", "hold_radius", "piloted", "yawing", "climbing")
 
     def __init__(self) -> None:
         n = MAX_WAYPOINTS
@@ -154,18 +154,8 @@ class Guidance:
         self.piloted = False         # G_DEPTH / G_ATTITUDE take the pilot's sticks (ALT_HOLD, STABILIZE)
         self.yawing = False          # the yaw stick was off neutral last step
         self.climbing = False        # the heave stick was off neutral last step
-        self.run = self.update       # this mode's update, bound by _bind_run (see there)
 
     # ----- slow path -----
-    def _bind_run(self) -> None:
-        """Bind ``run``, the update for the current mode: called wherever ``mode`` or ``n`` changes.
-
-        ``run(st, sp, dt_s, pilot)`` has the arguments and the effect of ``update``; in G_MISSION (the mode the
-        vehicle spends its time in) it is ``_mission`` itself, which saves the step one dispatch layer (a call
-        and two tests, about 0.1 us). The core calls ``run``; ``update`` stays the public entry.
-        """
-        self.run = self._mission if self.mode == G_MISSION and self.n > 0 else self.update
-
     def set_mission(self, items: Sequence[Sequence[float]]) -> None:
         """Copy ``(x, y, z, radius_m, hold_s)`` items into storage; sequencing restarts at index 0."""
         if len(items) > MAX_WAYPOINTS:
@@ -176,7 +166,6 @@ class Guidance:
                 raise ValueError(f"mission item {i}: non-finite value or negative radius/hold")
             self._wx[i], self._wy[i], self._wz[i], self._wr[i], self._wh[i] = x, y, z, r, h
         self.n = len(items)
-        self._bind_run()
         self.set_current(0)
 
     def item(self, i: int) -> tuple[float, float, float, float, float]:
@@ -197,14 +186,12 @@ class Guidance:
         """Enter G_MISSION; the active leg starts at the vehicle's position."""
         self.mode = G_MISSION
         self.piloted = False
-        self._bind_run()
         self._set_leg(st.x, st.y)
 
     def start_hold(self, st: VehicleState, x: float, y: float, z: float, radius_m: float = 0.0) -> None:
         """Enter G_HOLD: station keeping about (x, y, z), heading held at the current one."""
         self.mode = G_HOLD
         self.piloted = False
-        self._bind_run()
         self.tx, self.ty, self.tz = float(x), float(y), float(z)
         self.hold_radius = float(radius_m)
         self.leg_x0 = st.x
@@ -216,7 +203,6 @@ class Guidance:
     def start_depth(self, st: VehicleState, z: float, piloted: bool = False) -> None:
         """Enter G_DEPTH: hold the current heading and depth z, no surge; ``piloted``: the sticks move them."""
         self.mode = G_DEPTH
-        self._bind_run()
         self.tz = float(z)
         self.psi_hold = st.psi
         self._pilot_start(piloted)
@@ -224,14 +210,12 @@ class Guidance:
     def start_attitude(self, st: VehicleState) -> None:
         """Enter G_ATTITUDE (STABILIZE): hold the current heading, pitch level; the yaw and surge sticks act."""
         self.mode = G_ATTITUDE
-        self._bind_run()
         self.psi_hold = st.psi
         self._pilot_start(True)
 
     def idle(self) -> None:
         self.mode = G_IDLE
         self.piloted = False
-        self._bind_run()
 
     def _pilot_start(self, piloted: bool) -> None:
         self.piloted = bool(piloted)
@@ -249,11 +233,71 @@ class Guidance:
 
     # ----- hot path -----
     def update(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None = None) -> None:
-        """Write the setpoint for this step (allocation-free); ``pilot``: the sticks, read in the piloted modes."""
+        """Write the setpoint for this step (allocation-free); ``pilot``: the sticks, read in the piloted modes.
+
+        The mission (G_MISSION, where the vehicle spends its time) is followed here, inline; the other modes
+        are one call deeper, in ``_update_fixed``: a dispatch layer costs the step about 0.1 us.
+        """
+        if self.mode != G_MISSION or self.n == 0:
+            self._update_fixed(st, sp, dt_s, pilot)
+            return
+        i = self.seq
+        x = st.x
+        y = st.y
+        z = st.z
+        x_k = self._wx[i]
+        y_k = self._wy[i]
+        z_k = self._wz[i]
+        dx = x_k - x
+        dy = y_k - y
+        d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
+        if not self.holding and not self.complete:
+            rho = self._wr[i]
+            if rho <= 0.0:
+                rho = self.radius_default
+            if accepted(d, z_k - z, rho, self.depth_tol):                       # eqs. (3), (6)
+                self.reached_count += 1
+                self.last_reached_seq = i
+                last = i == self.n - 1
+                if last or self._wh[i] > 0.0:
+                    self.holding = True
+                    self.complete = last
+                    self.hold_left_s = self._wh[i]
+                    self.inside = d <= self._sk_r(i)
+                    self.psi_hold = st.psi
+                else:
+                    self._advance(i)
+                    i = self.seq
+                    x_k = self._wx[i]
+                    y_k = self._wy[i]
+                    z_k = self._wz[i]
+                    dx = x_k - x
+                    dy = y_k - y
+                    d = math.sqrt(dx * dx + dy * dy)
+        if self.holding:
+            self._keep(st, sp, x_k, y_k, z_k, self._sk_r(i))
+            sp.station_keeping = self.complete
+            if not self.complete:
+                self.hold_left_s -= dt_s
+                if self.hold_left_s <= 0.0:
+                    self.holding = False
+                    self._advance(i)
+        else:
+            sp.psi_r = los_heading(x, y, x_k, y_k)                          # eq. (2)
+            sp.u_d = speed_law(d, self.k_u, self.k_s)                       # eq. (4)
+            sp.theta_r = diving_los(z, z_k, d, self.theta_max)              # eq. (5) in NED, planar distance
+            sp.z_r = z_k
+            sp.speed_active = True
+            sp.station_keeping = False
+            sp.dist_m = d
+            sp.xtrack_m = (y - self.leg_y0) * self.leg_ux - (x - self.leg_x0) * self.leg_uy
+        sp.seq = self.seq
+        sp.complete = self.complete
+
+    def _update_fixed(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None) -> None:
+        """The setpoint in the modes without a mission to follow: G_HOLD, G_DEPTH, G_ATTITUDE, G_IDLE."""
         mode = self.mode
-        if mode == G_MISSION and self.n > 0:
-            self._mission(st, sp, dt_s)
-        elif mode == G_HOLD:
+        if mode == G_HOLD:
             self._keep(st, sp, self.tx, self.ty, self.tz, self._hold_r())
             sp.seq = -1
             sp.station_keeping = True
@@ -322,61 +366,6 @@ class Guidance:
             z_dot = -st.u * sth + (st.v * math.sin(st.phi) + st.w * math.cos(st.phi)) * cth
             z = st.z + z_dot * self.stop_s
             self.tz = z if z > 0.0 else 0.0
-
-    def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None = None) -> None:
-        """G_MISSION's update (``run`` in that mode; the sticks are not read)."""
-        i = self.seq
-        x = st.x
-        y = st.y
-        z = st.z
-        x_k = self._wx[i]
-        y_k = self._wy[i]
-        z_k = self._wz[i]
-        dx = x_k - x
-        dy = y_k - y
-        d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
-        if not self.holding and not self.complete:
-            rho = self._wr[i]
-            if rho <= 0.0:
-                rho = self.radius_default
-            if accepted(d, z_k - z, rho, self.depth_tol):                       # eqs. (3), (6)
-                self.reached_count += 1
-                self.last_reached_seq = i
-                last = i == self.n - 1
-                if last or self._wh[i] > 0.0:
-                    self.holding = True
-                    self.complete = last
-                    self.hold_left_s = self._wh[i]
-                    self.inside = d <= self._sk_r(i)
-                    self.psi_hold = st.psi
-                else:
-                    self._advance(i)
-                    i = self.seq
-                    x_k = self._wx[i]
-                    y_k = self._wy[i]
-                    z_k = self._wz[i]
-                    dx = x_k - x
-                    dy = y_k - y
-                    d = math.sqrt(dx * dx + dy * dy)
-        if self.holding:
-            self._keep(st, sp, x_k, y_k, z_k, self._sk_r(i))
-            sp.station_keeping = self.complete
-            if not self.complete:
-                self.hold_left_s -= dt_s
-                if self.hold_left_s <= 0.0:
-                    self.holding = False
-                    self._advance(i)
-        else:
-            sp.psi_r = los_heading(x, y, x_k, y_k)                          # eq. (2)
-            sp.u_d = speed_law(d, self.k_u, self.k_s)                       # eq. (4)
-            sp.theta_r = diving_los(z, z_k, d, self.theta_max)              # eq. (5) in NED, planar distance
-            sp.z_r = z_k
-            sp.speed_active = True
-            sp.station_keeping = False
-            sp.dist_m = d
-            sp.xtrack_m = (y - self.leg_y0) * self.leg_ux - (x - self.leg_x0) * self.leg_uy
-        sp.seq = self.seq
-        sp.complete = self.complete
 
     def _advance(self, i: int) -> None:
         if i + 1 < self.n:
