@@ -108,10 +108,18 @@ class Allocator:
         t1 = c - d
         status.tau1 = 2.0 * c
         status.tau6 = b2 * d
-        status.sat_pos_6 = d < d_in
-        status.sat_neg_6 = d > d_in
-        status.sat_pos_1 = c < c_in
-        status.sat_neg_1 = c > c_in
+        # the flags: nothing cut (the usual case) is one float == test; a comparison stored as a bool, as in
+        # the else branches, takes CPython 3.11's generic path (20 ns more per pair). A NaN fails ==: both False.
+        if d == d_in:
+            status.sat_pos_6 = status.sat_neg_6 = False
+        else:
+            status.sat_pos_6 = d < d_in
+            status.sat_neg_6 = d > d_in
+        if c == c_in:
+            status.sat_pos_1 = status.sat_neg_1 = False
+        else:
+            status.sat_pos_1 = c < c_in
+            status.sat_neg_1 = c > c_in
         # vertical pair: Z = T2 + T3, M = a (T3 - T2)
         c_in = 0.5 * w.tau3
         d_in = w.tau5 / a2
@@ -121,10 +129,16 @@ class Allocator:
         t3 = c + d
         status.tau3 = 2.0 * c
         status.tau5 = a2 * d
-        status.sat_pos_5 = d < d_in
-        status.sat_neg_5 = d > d_in
-        status.sat_pos_3 = c < c_in
-        status.sat_neg_3 = c > c_in
+        if d == d_in:
+            status.sat_pos_5 = status.sat_neg_5 = False
+        else:
+            status.sat_pos_5 = d < d_in
+            status.sat_neg_5 = d > d_in
+        if c == c_in:
+            status.sat_pos_3 = status.sat_neg_3 = False
+        else:
+            status.sat_pos_3 = c < c_in
+            status.sat_neg_3 = c > c_in
         status.surge_gain = gain          # for anti-windup: sat_*_1 refer to tau1' of eq. (27)
         if out.thrust_n is not self._th_arr or out.command is not self._cmd_arr:
             self._bind(out)

@@ -60,7 +60,10 @@ def diving_los(z: float, z_k: float, d_m: float, theta_max_rad: float) -> float:
 
 def accepted(d_m: float, dz_m: float, radius_m: float, depth_tol_m: float) -> bool:
     """Waypoint accepted: inside the circle of acceptance (eq. 3) and within the depth tolerance (eq. 6)."""
-    return d_m <= radius_m and (dz_m if dz_m >= 0.0 else -dz_m) < depth_tol_m
+    # written as a branch: a comparison that jumps is specialized in CPython 3.11, one returned as a bool is not
+    if d_m <= radius_m and (dz_m if dz_m >= 0.0 else -dz_m) < depth_tol_m:
+        return True
+    return False
 
 
 def wrap_pi(a: float) -> float:
