@@ -1,4 +1,5 @@
-"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--json] [--quick]``.
+"""Benchmarks: ``python -m firmware_py.bench [--core] [--loop] [--lockstep] [--plant] [--signing] [--campaign]
+[--json] [--quick]``.
 
 Prints figures, asserts nothing. With no part flag every part runs.
 
@@ -9,6 +10,7 @@ Prints figures, asserts nothing. With no part flag every part runs.
   The core flies the paper's Table 1 against the paper's own linear models (eqs. 9, 11, 15 with the Euler
   kinematics), the mission restarting after 30 s of station keeping; only ``core.step`` is timed.
 - ``loop``, ``lockstep``, ``plant``: the process parts, from ``firmware_py.bench.loop``.
+- ``signing``: lockstep with and without signing on the ground-station link, from ``firmware_py.bench.signing``.
 
 Targets (issue 3 section 7): <= 10 us median per full step, >= 2x faster than the plain numpy step, 0 bytes.
 """
@@ -441,20 +443,22 @@ def _format_core(res: dict) -> str:
     return "\n".join(lines)
 
 
-PARTS = ("core", "loop", "lockstep", "plant")
+PARTS = ("core", "loop", "lockstep", "plant", "signing")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(prog="python -m firmware_py.bench", description="Benchmarks of the autopilot (figures only).")
     for part in PARTS:
         ap.add_argument(f"--{part}", action="store_true", help=f"run the {part} part")
+    ap.add_argument("--campaign", action="store_true", help="in-process flight and campaign figures "
+                    "(firmware_py.bench.campaign; not part of the default set)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--quick", action="store_true", help="every part briefly")
     ap.add_argument("--steps", type=int, default=None, help="core steps per variant (default 100000)")
     args = parse(ap, argv)
     if args.steps is not None and args.steps < 1000:
         raise SystemExit(fail(ap.prog, f"--steps {args.steps}: at least 1000"))
-    parts = [p for p in PARTS if getattr(args, p)] or list(PARTS)
+    parts = [p for p in PARTS if getattr(args, p)] or ([] if args.campaign else list(PARTS))
     res: dict = {}
     text = []
     targets: list = []
@@ -466,13 +470,22 @@ def main(argv: list[str] | None = None) -> int:
         targets += core_targets(core)
         res["core_targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
         text.append(_format_core(core))
-    others = tuple(p for p in parts if p != "core")
+    others = tuple(p for p in parts if p not in ("core", "signing"))
     if others:
         from firmware_py.bench import loop as bench_loop
         loop = bench_loop.run_parts(others, quick=args.quick)
         res.update(loop)
         targets += bench_loop.targets(loop)
         text.append(bench_loop.format_table(loop))
+    if "signing" in parts:               # firmware_py/bench/signing.py: lockstep with signing on the GCS link
+        from firmware_py.bench import signing as bench_signing
+        res["signing"] = bench_signing.run(quick=args.quick)
+        text.append(bench_signing.format_table(res["signing"]))
+    if args.campaign:
+        from firmware_py.bench import campaign as bench_campaign
+        res["campaign"] = bench_campaign.run(quick=args.quick)
+        targets += bench_campaign.targets(res["campaign"])
+        text.append(bench_campaign.format_table(res["campaign"]))
     res["targets"] = [{"target": n, "met": m, "figure": f} for n, m, f in targets]
     print(json.dumps(res, indent=1) if args.json else "\n\n".join(text))
     return 0
