@@ -60,7 +60,10 @@ def diving_los(z: float, z_k: float, d_m: float, theta_max_rad: float) -> float:
 
 def accepted(d_m: float, dz_m: float, radius_m: float, depth_tol_m: float) -> bool:
     """Waypoint accepted: inside the circle of acceptance (eq. 3) and within the depth tolerance (eq. 6)."""
-    return d_m <= radius_m and (dz_m if dz_m >= 0.0 else -dz_m) < depth_tol_m
+    # written as a branch: a comparison that jumps is specialized in CPython 3.11, one returned as a bool is not
+    if d_m <= radius_m and (dz_m if dz_m >= 0.0 else -dz_m) < depth_tol_m:
+        return True
+    return False
 
 
 def wrap_pi(a: float) -> float:
@@ -106,6 +109,12 @@ class Guidance:
     The acceptance event: ``reached_count`` grows by one and ``last_reached_seq`` is set the step a waypoint
     is accepted (eq. 6); ``complete`` turns True when the last one is.
     """
+    # Slots: with more than 30 attributes an instance dict leaves CPython's shared-key fast path (every
+    # self.x in the step then costs 1-2 ns more); slots keep attribute access on the fast path.
+    __slots__ = ("_wx", "_wy", "_wz", "_wr", "_wh", "n", "k_u", "k_s", "radius_default", "depth_tol", "theta_max",
+                 "sk_radius", "sk_hyst", "sk_brake", "z_leash", "psi_leash", "stop_s", "mode", "seq", "complete",
+                 "reached_count", "last_reached_seq", "holding", "hold_left_s", "inside", "psi_hold", "leg_x0",
+                 "leg_y0", "leg_ux", "leg_uy", "tx", "ty", "tz", "hold_radius", "piloted", "yawing", "climbing")
 
     def __init__(self) -> None:
         n = MAX_WAYPOINTS
@@ -227,11 +236,71 @@ class Guidance:
 
     # ----- hot path -----
     def update(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None = None) -> None:
-        """Write the setpoint for this step (allocation-free); ``pilot``: the sticks, read in the piloted modes."""
+        """Write the setpoint for this step (allocation-free); ``pilot``: the sticks, read in the piloted modes.
+
+        The mission (G_MISSION, where the vehicle spends its time) is followed here, inline; the other modes
+        are one call deeper, in ``_update_fixed``: a dispatch layer costs the step about 0.1 us.
+        """
+        if self.mode != G_MISSION or self.n == 0:
+            self._update_fixed(st, sp, dt_s, pilot)
+            return
+        i = self.seq
+        x = st.x
+        y = st.y
+        z = st.z
+        x_k = self._wx[i]
+        y_k = self._wy[i]
+        z_k = self._wz[i]
+        dx = x_k - x
+        dy = y_k - y
+        d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
+        if not self.holding and not self.complete:
+            rho = self._wr[i]
+            if rho <= 0.0:
+                rho = self.radius_default
+            if accepted(d, z_k - z, rho, self.depth_tol):                       # eqs. (3), (6)
+                self.reached_count += 1
+                self.last_reached_seq = i
+                last = i == self.n - 1
+                if last or self._wh[i] > 0.0:
+                    self.holding = True
+                    self.complete = last
+                    self.hold_left_s = self._wh[i]
+                    self.inside = d <= self._sk_r(i)
+                    self.psi_hold = st.psi
+                else:
+                    self._advance(i)
+                    i = self.seq
+                    x_k = self._wx[i]
+                    y_k = self._wy[i]
+                    z_k = self._wz[i]
+                    dx = x_k - x
+                    dy = y_k - y
+                    d = math.sqrt(dx * dx + dy * dy)
+        if self.holding:
+            self._keep(st, sp, x_k, y_k, z_k, self._sk_r(i))
+            sp.station_keeping = self.complete
+            if not self.complete:
+                self.hold_left_s -= dt_s
+                if self.hold_left_s <= 0.0:
+                    self.holding = False
+                    self._advance(i)
+        else:
+            sp.psi_r = los_heading(x, y, x_k, y_k)                          # eq. (2)
+            sp.u_d = speed_law(d, self.k_u, self.k_s)                       # eq. (4)
+            sp.theta_r = diving_los(z, z_k, d, self.theta_max)              # eq. (5) in NED, planar distance
+            sp.z_r = z_k
+            sp.speed_active = True
+            sp.station_keeping = False
+            sp.dist_m = d
+            sp.xtrack_m = (y - self.leg_y0) * self.leg_ux - (x - self.leg_x0) * self.leg_uy
+        sp.seq = self.seq
+        sp.complete = self.complete
+
+    def _update_fixed(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float, pilot: PilotInput | None) -> None:
+        """The setpoint in the modes without a mission to follow: G_HOLD, G_DEPTH, G_ATTITUDE, G_IDLE."""
         mode = self.mode
-        if mode == G_MISSION and self.n > 0:
-            self._mission(st, sp, dt_s)
-        elif mode == G_HOLD:
+        if mode == G_HOLD:
             self._keep(st, sp, self.tx, self.ty, self.tz, self._hold_r())
             sp.seq = -1
             sp.station_keeping = True
@@ -300,60 +369,6 @@ class Guidance:
             z_dot = -st.u * sth + (st.v * math.sin(st.phi) + st.w * math.cos(st.phi)) * cth
             z = st.z + z_dot * self.stop_s
             self.tz = z if z > 0.0 else 0.0
-
-    def _mission(self, st: VehicleState, sp: GuidanceSetpoint, dt_s: float) -> None:
-        i = self.seq
-        x = st.x
-        y = st.y
-        z = st.z
-        x_k = self._wx[i]
-        y_k = self._wy[i]
-        z_k = self._wz[i]
-        dx = x_k - x
-        dy = y_k - y
-        d = math.sqrt(dx * dx + dy * dy)                       # eq. (3)
-        if not self.holding and not self.complete:
-            rho = self._wr[i]
-            if rho <= 0.0:
-                rho = self.radius_default
-            if accepted(d, z_k - z, rho, self.depth_tol):                       # eqs. (3), (6)
-                self.reached_count += 1
-                self.last_reached_seq = i
-                last = i == self.n - 1
-                if last or self._wh[i] > 0.0:
-                    self.holding = True
-                    self.complete = last
-                    self.hold_left_s = self._wh[i]
-                    self.inside = d <= self._sk_r(i)
-                    self.psi_hold = st.psi
-                else:
-                    self._advance(i)
-                    i = self.seq
-                    x_k = self._wx[i]
-                    y_k = self._wy[i]
-                    z_k = self._wz[i]
-                    dx = x_k - x
-                    dy = y_k - y
-                    d = math.sqrt(dx * dx + dy * dy)
-        if self.holding:
-            self._keep(st, sp, x_k, y_k, z_k, self._sk_r(i))
-            sp.station_keeping = self.complete
-            if not self.complete:
-                self.hold_left_s -= dt_s
-                if self.hold_left_s <= 0.0:
-                    self.holding = False
-                    self._advance(i)
-        else:
-            sp.psi_r = los_heading(x, y, x_k, y_k)                          # eq. (2)
-            sp.u_d = speed_law(d, self.k_u, self.k_s)                       # eq. (4)
-            sp.theta_r = diving_los(z, z_k, d, self.theta_max)              # eq. (5) in NED, planar distance
-            sp.z_r = z_k
-            sp.speed_active = True
-            sp.station_keeping = False
-            sp.dist_m = d
-            sp.xtrack_m = (y - self.leg_y0) * self.leg_ux - (x - self.leg_x0) * self.leg_uy
-        sp.seq = self.seq
-        sp.complete = self.complete
 
     def _advance(self, i: int) -> None:
         if i + 1 < self.n:
