@@ -9,6 +9,7 @@ frame numbers, child processes and CPU choice, TOML files, the one-line-error co
 - ``cpu``        the idlest allowed CPU, for pinning
 - ``tomlfile``   TOML reading with one-line errors, atomic file replace
 - ``cli``        the command-line parser of every program: one-line usage errors, exit 2
+- ``signing``    MAVLink 2 signing: the verifier, the signing clock, the key store (the vehicle and auv-gcs)
 """
 import os as _os
 
