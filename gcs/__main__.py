@@ -511,7 +511,7 @@ def _plot(a) -> int:
     """Fig. 7 of the logs; a log with no position sample is refused (exit 2) instead of drawn as a blank figure,
     and each gap in a log is named (it is drawn as a gap)."""
     from gcs.plot import gap_threshold_s, gaps, plot_flights
-    from gcs.summary import load_flight
+    from gcs.summary import load_flight, nav_error
     try:
         flights = [load_flight(t) for t in a.tlogs]
         for path, f in zip(a.tlogs, flights):
@@ -527,6 +527,11 @@ def _plot(a) -> int:
             print(f"{path}: no samples for {t1 - t0:.1f} s (vehicle time {t0:.1f} to {t1:.1f} s; a gap is over "
                   f"{gap_threshold_s(f.t):.1f} s): drawn as a gap")
     print(f"wrote {out}")
+    for f in flights:                 # flown on the filter: the plot is the truth (SIM_STATE); the estimate's error
+        n = nav_error(f)
+        if n and n.get("samples"):
+            print(f"{f.label}: judged from the truth; navigation error horizontal RMS {n['horizontal_rms_m']:.3f} m, "
+                  f"max {n['horizontal_max_m']:.3f} m; depth RMS {n['depth_rms_m']:.3f} m, max {n['depth_max_m']:.3f} m")
     return 0
 
 

@@ -260,7 +260,8 @@ def _stream_every_tick(client: VehicleClient, rate_hz: float) -> None:
             rate_hz, _t = client.param_get("LOOP_RATE", timeout_s=1.5)
         except LinkError:
             rate_hz = 50.0
-    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS):
+    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                   mavlink.MAVLINK_MSG_ID_SIM_STATE):      # the truth, sent only when flying on sensors
         client.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, check=False)
 
 

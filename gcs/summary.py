@@ -14,6 +14,13 @@
 - ``verdict(summary, ended) -> (success, reason)``: one run judged from its summary: every waypoint in order,
   station keeping held, every check true. auv-sim and the in-process flights of ``auv-campaign``
   (``gcs.campaign``, which builds a ``Flight`` from what its autopilot saw) are judged by these same functions.
+- Flown on the navigation filter (``auv-sim --nav ekf``): the vehicle relays the plant's truth as SIM_STATE
+  right after each LOCAL_POSITION_NED (the estimate); then ``pos`` is the truth, ``est_pos`` the estimate, every
+  figure above is judged from the truth, and ``navigation`` gives the estimate's error (RMS and max,
+  horizontal and depth) from MISSION_START to the end (docs/navigation.md). One exception: the circle of
+  acceptance (eq. 3) is the autopilot's test on its own position, so ``within_coa`` checks the estimate's
+  distance (``estimate_miss_distance_m``, beside the truth's ``miss_distance_m``, which may exceed the radius
+  by up to the navigation error).
 
 Definitions (docs/simulation.md):
 - ``time_s`` of a waypoint: vehicle time of the first LOCAL_POSITION_NED sample after its
@@ -50,7 +57,8 @@ from pymavlink import mavutil
 from auv_common.geo import ned_from_global
 from gcs.tlog import read_tlog, vehicle_time_ms
 
-__all__ = ["Flight", "load_flight", "summarize", "conclusions", "track_errors", "verdict", "LIMITS", "LOOP_NAMES"]
+__all__ = ["Flight", "load_flight", "summarize", "conclusions", "track_errors", "verdict", "nav_error", "LIMITS",
+           "LOOP_NAMES"]
 
 mavlink = mavutil.mavlink
 
@@ -81,6 +89,7 @@ class Flight:
     loop: dict = field(default_factory=dict)                        # name -> [(vehicle time s, value)]
     statustexts: list = field(default_factory=list)                 # [(vehicle_time_s, severity, text)]
     end_s: float = math.nan
+    est_pos: np.ndarray | None = None      # the estimate (LOCAL_POSITION_NED) when pos is the truth (SIM_STATE)
 
     @property
     def label(self) -> str:
@@ -98,6 +107,7 @@ def load_flight(path: str | Path) -> Flight:
     fl = Flight(path=str(path))
     t_ms = None
     ts, tws, ps, pts, pds, tts, tns = [], [], [], [], [], [], []
+    truth: list = []              # SIM_STATE position paired with each LOCAL_POSITION_NED (None: none came)
     pending: list = []            # events waiting for the next position sample: ("start" | seq)
     last_stamp = math.nan
     gcs_items: dict[int, object] = {}
@@ -122,6 +132,12 @@ def load_flight(path: str | Path) -> Flight:
             t_ms = ms
             last_stamp = ms / 1000.0 if last_stamp != last_stamp else max(last_stamp, ms / 1000.0)
         now = t_ms / 1000.0 if t_ms is not None else math.nan
+        if typ == "SIM_STATE":
+            if ps and home_pos is not None and len(truth) < len(ps):     # the truth of the last position sample
+                n_, e_ = ned_from_global(m.lat_int / 1e7, m.lon_int / 1e7, home_pos[0], home_pos[1])
+                truth.extend([None] * (len(ps) - 1 - len(truth)))
+                truth.append((n_, e_, -m.alt))
+            continue
         if typ == "LOCAL_POSITION_NED":
             ts.append(m.time_boot_ms / 1000.0)
             tws.append(getattr(m, "_timestamp", math.nan))
@@ -154,6 +170,15 @@ def load_flight(path: str | Path) -> Flight:
         elif typ == "STATUSTEXT":
             fl.statustexts.append((now, m.severity, m.text))
     fl.t, fl.t_wall, fl.pos = np.asarray(ts, float), np.asarray(tws, float), np.asarray(ps, float).reshape(-1, 3)
+    if truth and sum(v is not None for v in truth) >= 0.5 * len(ps):
+        truth.extend([None] * (len(ps) - len(truth)))
+        first_t = next(v for v in truth if v is not None)
+        tp = np.empty((len(ps), 3))
+        last = first_t
+        for i, v in enumerate(truth):            # a sample without its SIM_STATE takes the one before
+            last = v if v is not None else last
+            tp[i] = last
+        fl.est_pos, fl.pos = fl.pos, tp
     fl.pitch_t, fl.pitch_deg = np.asarray(pts, float), np.asarray(pds, float)
     fl.thrust_t, fl.thrust_n = np.asarray(tts, float), np.asarray(tns, float).reshape(-1, 4)
     for ev in pending:            # events after the last position sample (a log cut short)
@@ -215,6 +240,10 @@ def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
             p = _pos_at(fl, tr)
             entry["time_s"] = round(tr - start, 3)
             entry["miss_distance_m"] = round(math.hypot(p[0] - wn, p[1] - we), 3)
+            if fl.est_pos is not None:     # the autopilot decided on its own position: the estimate's distance
+                i = min(int(np.searchsorted(fl.t, tr - 1e-9)), len(fl.t) - 1)
+                q = fl.est_pos[i]
+                entry["estimate_miss_distance_m"] = round(math.hypot(q[0] - wn, q[1] - we), 3)
             entry["depth_error_m"] = round(abs(p[2] - wd), 3)
             t_next = reached.get(k + 1, fl.end_s)
             window = (fl.t >= tr) & (fl.t <= t_next)
@@ -259,10 +288,33 @@ def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
         "params": {k: fl.params[k] for k in ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_KU", "WP_KS",
                                              "SK_RADIUS", "SK_HYST") if k in fl.params},
     }
+    if fl.est_pos is not None:
+        out["navigation"] = _nav_error(fl, start, end)
     need = LIMITS["station_keeping_s"] if station_keep_s is None else float(station_keep_s)
     sk["required_s"] = need
     out["checks"] = _checks(out, order, n)
     return out
+
+
+def nav_error(fl: Flight) -> dict | None:
+    """The ``navigation`` entry of a flight flown on the filter (None when the log holds no truth)."""
+    if fl.est_pos is None:
+        return None
+    start = fl.start_s if fl.start_s == fl.start_s else (float(fl.t[0]) if len(fl.t) else math.nan)
+    return _nav_error(fl, start, fl.end_s)
+
+
+def _nav_error(fl: Flight, start: float, end: float) -> dict:
+    """The estimate's error against the truth over the run: RMS and max, horizontal and depth, m."""
+    sel = (fl.t >= start - 1e-9) & (fl.t <= end + 1e-9)
+    d = fl.est_pos[sel] - fl.pos[sel]
+    if not len(d):
+        return {"judged_from": "truth (SIM_STATE)", "samples": 0}
+    h = np.hypot(d[:, 0], d[:, 1])
+    z = np.abs(d[:, 2])
+    return {"judged_from": "truth (SIM_STATE)", "samples": int(len(d)),
+            "horizontal_rms_m": round(float(np.sqrt(np.mean(h * h))), 3), "horizontal_max_m": round(float(h.max()), 3),
+            "depth_rms_m": round(float(np.sqrt(np.mean(z * z))), 3), "depth_max_m": round(float(z.max()), 3)}
 
 
 def _loop(fl: Flight, start: float, end: float) -> dict:
@@ -304,7 +356,8 @@ def _checks(s: dict, order: list, n: int) -> dict:
     sk = s["station_keeping"]
     return {
         "reached_in_order": n > 0 and order[:n] == list(range(1, n + 1)),
-        "within_coa": all(w["miss_distance_m"] is not None and w["miss_distance_m"] <= w["radius_m"] + _TOL
+        "within_coa": all(w["miss_distance_m"] is not None
+                          and w.get("estimate_miss_distance_m", w["miss_distance_m"]) <= w["radius_m"] + _TOL
                           for w in wps),
         "within_depth_tol": all(w["depth_error_m"] is not None and w["depth_error_m"] < LIMITS["depth_tol_m"]
                                 for w in wps),

@@ -122,6 +122,7 @@ class CommandHandler:
         self._reposition = reposition
         self._announce_params = announce_params
         self.on_reboot = None          # callable(reboot: bool): MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (the process sets it)
+        self.nav = None                # firmware_py.nav.navigator.Navigator: the filter's pre-arm check (the process sets it)
         self.handlers = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_DO_SET_MODE: self._do_set_mode,
@@ -168,6 +169,11 @@ class CommandHandler:
         force = _set(p[1]) and p[1] == ARM_FORCE_MAGIC
         if arm and not force and not (self.health.plant_ok and not core.fault):
             ctx.statustext(mavlink.MAV_SEVERITY_WARNING, "Arming refused: no vehicle state (plant silent)")
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
+        nav = self.nav
+        why = nav.arming_check() if arm and not force and nav is not None else ""
+        if why:                               # a pre-arm check, as ArduSub's: the filter must be aligned
+            ctx.statustext(mavlink.MAV_SEVERITY_WARNING, f"Arming refused: {why}")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, None
         was = core.armed
         core.arm(arm)

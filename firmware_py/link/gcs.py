@@ -161,6 +161,7 @@ class GcsLink:
         self.mission_dirty = False     # the mission changed since it was last written to mission_file
         self.mission_error = ""        # the last error writing it
         self.time = VehicleTime()
+        self._nav = None               # firmware_py.nav.navigator.Navigator (the process sets it: GcsLink.nav)
         try:
             store = MissionStore(home_lat_deg, home_lon_deg, on_change=self._mission_changed)
         except ValueError as e:
@@ -213,6 +214,7 @@ class GcsLink:
             "SET_POSITION_TARGET_LOCAL_NED": self.guided.handle_local,
             "SET_POSITION_TARGET_GLOBAL_INT": self.guided.handle_global,
             "MANUAL_CONTROL": self.pilot.handle,
+            "VISION_SPEED_ESTIMATE": self._on_vision_speed,
             "SETUP_SIGNING": self._on_setup_signing,
             **{name: self._mission_guard(fn) for name, fn in mp.handlers.items()},
         }
@@ -404,7 +406,29 @@ class GcsLink:
     def _reposition(self, ctx, p, m):
         return self.guided.reposition(ctx, p, m)
 
+    @property
+    def nav(self):
+        """The navigator: DVL messages go to it, the commands' pre-arm check and the streams read it."""
+        return self._nav
+
+    @nav.setter
+    def nav(self, value) -> None:
+        self._nav = value
+        self.commands.nav = value
+        for ch in self.channels:
+            ch.telemetry.nav = value
+
     # --- messages in --------------------------------------------------------------------------------------
+    def _on_vision_speed(self, ctx, m, wall_s: float) -> None:
+        """A DVL on the companion computer (a BlueOS driver): body-frame velocity over ground to the navigator,
+        stamped with the vehicle time it arrives at (the companion's clock is not ours)."""
+        nav = self.nav
+        if nav is None or not all(math.isfinite(v) for v in (m.x, m.y, m.z)):
+            return
+        cov = getattr(m, "covariance", None)
+        var = float(cov[0]) if cov else math.nan
+        nav.on_dvl(self.time.us, float(m.x), float(m.y), float(m.z), var)
+
     def _my_gcs(self) -> int:
         return int(self.params.get("SYSID_MYGCS"))
 
