@@ -271,7 +271,8 @@ class Firmware:
         self.nav = Navigator(params, home[0], home[1])
         self.plant.nav = self.nav
         self.gcs.nav = self.nav
-        self._nav_fs = False
+        from firmware_py.nav.failsafe import NavLossFailsafe
+        self.nav_failsafe = NavLossFailsafe(self.nav, core, self.health, self._notify)   # docs/navigation.md
         self.plant.notify = self._notify
         self.gcs.on_reboot = self._on_reboot
         self.reboot = False
@@ -333,31 +334,7 @@ class Firmware:
 
     def _supervise(self, dt_s: float) -> None:
         self.plant.check(self.wall())
-        self._nav_failsafe()
-
-    def _nav_failsafe(self) -> None:
-        """Navigation loss while armed on the filter: NAV_FS_ACTION (0 continue, 1 hold, 2 surface), FAILSAFE_NAV,
-        a STATUSTEXT; recovery reported, the mode left as it is (like the ground-station failsafe)."""
-        from firmware_py.flight.topics import FAILSAFE_NAV
-        from firmware_py.link.commands import MODE_POSHOLD, MODE_SURFACE
-        nav, core, health = self.nav, self.core, self.health
-        lost = bool(nav.source) and nav.aligned and nav.nav_lost and core.armed
-        if lost and not self._nav_fs:
-            self._nav_fs = True
-            health.failsafe |= FAILSAFE_NAV
-            action = nav.fs_action
-            if action == 1:
-                core.set_mode(MODE_POSHOLD)
-            elif action == 2:
-                core.set_mode(MODE_SURFACE)
-            what = {0: "continuing", 1: "holding position", 2: "surfacing"}.get(action, "continuing")
-            health.reason = f"navigation lost ({nav.lost_reason}): {what}"
-            self._notify(2, health.reason)                   # MAV_SEVERITY_CRITICAL
-        elif self._nav_fs and not (nav.nav_lost and core.armed):
-            self._nav_fs = False
-            health.failsafe &= ~FAILSAFE_NAV
-            health.reason = "navigation restored"
-            self._notify(5, health.reason)                   # MAV_SEVERITY_NOTICE
+        self.nav_failsafe.update()
 
     def _report(self, dt_s: float) -> None:
         if not self.lockstep:

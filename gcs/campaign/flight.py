@@ -14,6 +14,15 @@ The same objects the two processes run, in the same order, with the same numbers
   every field rounded to float32, read into ``core.state`` by the firmware's ``write_state``) -> one core step
   with the clock's dt -> the command (zero unless armed and no fault) rounded to float32 (HIL_ACTUATOR_CONTROLS)
   -> ``command_to_thrust`` -> the plant integrates to t_k+1.
+- with sensors (``FlightSetup.sensors``, a ``sitl.sensors.SensorSpec``, and ``sensor_seed``): the plant's
+  ``SensorSuite`` samples after every sub-step as the HIL server's does, and before state(t_k) the frames due by
+  t_k (HIL_SENSOR, VISION_SPEED_ESTIMATE, HIL_GPS: the same bytes the lockstep datagram carries ahead of its
+  ODOMETRY) go through the autopilot's ``Framer`` and ``nav.messages.dispatch`` to its ``Navigator``. With
+  NAV_SOURCE 1 the ODOMETRY is the truth kept aside (``nav.truth``) and the core flies on the estimate
+  (``Navigator.write_state``; no thrust until the filter is aligned), and the navigation-loss failsafe
+  (``firmware_py.nav.failsafe``) is decided every tick (the process decides it at PLANT_CHECK_HZ of wall time).
+  The flight is then judged from the truth, and ``Flight.est_pos`` holds the estimate (``gcs.summary``'s
+  ``navigation`` error). The sensors' GPS origin is the flight's home.
 
 ``fly(setup)`` returns a ``FlightResult``: the plant's state at every tick (the records ``auv-sitl --log-states``
 writes), and a ``gcs.summary.Flight`` built from what the autopilot saw, which ``gcs.summary.summarize`` judges
@@ -36,6 +45,11 @@ from firmware_py.runtime.clock import LockstepClock
 from firmware_py.config.gains import load_gains
 from firmware_py.hal.sim import write_state
 from firmware_py.link.gcs import declare_link_params
+from firmware_py.nav.failsafe import NavLossFailsafe
+from firmware_py.nav.messages import dispatch as nav_dispatch
+from firmware_py.nav.navigator import Navigator, declare_nav_params
+from firmware_py.flight.topics import Health
+from auv_common.mavframe import Framer
 from firmware_py.mission.store import MissionStore
 from firmware_py.flight.modes import Mode
 from firmware_py.config.params import build_default_table
@@ -55,6 +69,11 @@ _CMD = struct.Struct("<4f")        # HIL_ACTUATOR_CONTROLS controls[0..3]
 _F32 = struct.Struct("<f")
 SUMMARY_PARAMS = ("CTL_TYPE", "ALLOC_BETA", "VEH_LENGTH", "WP_RADIUS", "WP_DEPTH_TOL", "WP_KU", "WP_KS",
                   "SK_RADIUS", "SK_HYST")   # the parameters auv-sim reads into its tlog (gcs.sim.PARAMS_TO_LOG)
+
+
+class _Seq:
+    """The sequence counter the sensor frames take (``SensorSuite.pending``'s ``mav``)."""
+    seq = 0
 
 
 def _f32(v: float) -> float:
@@ -79,6 +98,8 @@ class FlightSetup:
     local: bool = False                  # send the waypoints in MAV_FRAME_LOCAL_NED (auv-sim --local)
     wall_limit_s: float = math.inf       # give up (end "hang") after this much wall time
     label: str = "inprocess"
+    sensors: object = None               # sitl.sensors.SensorSpec: the plant's sensors and the navigator (NAV_SOURCE)
+    sensor_seed: int = 0                 # the SensorSuite's seed (auv-sitl --seed)
 
 
 @dataclass
@@ -93,7 +114,8 @@ class FlightResult:
     thrust_integral_ns: float   # integral over the run of the sum of |delivered thrust|, N s
     waypoints: list             # the autopilot's waypoints (north, east, depth, radius, hold)
     params: dict                # the autopilot parameter values of SUMMARY_PARAMS
-    max_abs_roll_deg: float     # largest |roll| the autopilot saw
+    max_abs_roll_deg: float     # largest |roll| the autopilot saw (the truth's on the filter)
+    nav_failsafe: int = 0       # times the navigation-loss failsafe triggered (0 without sensors)
 
     @property
     def realtime_factor(self) -> float:
@@ -106,6 +128,7 @@ def build_core(controller: str = "pid", params: dict | None = None, rate_hz: flo
     table = build_default_table(gains)
     declare_process_params(table)
     declare_link_params(table)
+    declare_nav_params(table)
     for name, v in (params or {}).items():
         table.set(name, float(v))
     table.set("LOOP_RATE", float(rate_hz))
@@ -140,6 +163,13 @@ def fly(setup: FlightSetup) -> FlightResult:
     period_us, substeps, dt_s = physics_substeps(setup.rate_hz, setup.substeps)
     sim = Rk4(auv, dt_s=dt_s, x0=None if setup.x0 is None else np.asarray(setup.x0, dtype=float))
     perturb = setup.perturb
+    nav = suite = None
+    if setup.sensors is not None:          # the plant's sensors and the autopilot's navigator (sitl.hil, runtime.main)
+        from sitl.sensors import SensorSuite, with_figures
+        sens = with_figures(setup.sensors, {"gps.origin_lat_deg": home.lat_deg, "gps.origin_lon_deg": home.lon_deg})
+        suite = SensorSuite(sens, auv, seed=int(setup.sensor_seed))
+        nav = Navigator(table, home.lat_deg, home.lon_deg)
+        suite.sample(0, sim.x, sim.thrust_n)
 
     # the ground station's order before the plant's first state: mission, arm, AUTO (fly_mission / lockstep tests)
     core.set_mission(wps)
@@ -160,6 +190,13 @@ def fly(setup: FlightSetup) -> FlightResult:
     t_us = np.zeros(cap, dtype=np.int64)
     states = np.zeros((cap, 12))
     seen = np.zeros((cap, 9))      # x y z theta (as the autopilot saw them), autopilot thrust 0..3 (N), phi
+    on_filter = nav is not None and nav.source != 0
+    truth = np.zeros((cap, 5)) if on_filter else None     # x y z theta phi of the ODOMETRY (the truth)
+    if nav is not None:
+        framer = Framer()
+        seq = _Seq()
+        sub_us = [round((i + 1) * period_us / substeps) for i in range(substeps)]
+        nav_fs = NavLossFailsafe(nav, core, Health())
     states[0] = sim.x
     n_wp = len(wps)
     reached: list = []
@@ -182,6 +219,7 @@ def fly(setup: FlightSetup) -> FlightResult:
     sat_ticks = 0
     impulse = 0.0
     end = "timeout"
+    start_k = 0 if not on_filter else -1
     k = 0
     wall_limit = setup.wall_limit_s
     wall0 = time.perf_counter()
@@ -196,6 +234,13 @@ def fly(setup: FlightSetup) -> FlightResult:
         except (OverflowError, struct.error):
             end = "non-finite state"
             break
+        if nav is not None:               # the lockstep datagram: the sensor frames due by t_k, then ODOMETRY(t_k)
+            suite.pending(tk, seq, framer.feed)
+            while True:
+                msg_id = framer.next()
+                if msg_id < 0:
+                    break
+                nav_dispatch(msg_id, framer.payload, nav)
         (px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r) = odo_unpack(buf, 0)
         n2 = qw * qw + qx * qx + qy * qy + qz * qz
         if not math.isfinite(px + py + pz + qw + qx + qy + qz + u + v + w + p + q + r) or n2 < 0.25:
@@ -203,8 +248,23 @@ def fly(setup: FlightSetup) -> FlightResult:
             break
         # --- the autopilot: SimLink._on_odometry, then the control task (core.step, send_actuators)
         clock.observe(tk)
-        write_state(state, tk, px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r, n2)
+        if on_filter:                     # runtime.main._control: the estimate, the truth aside
+            tr = nav.truth
+            write_state(tr, tk, px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r, n2)
+            nav.write_state(state, tk)
+            trow = truth[k]
+            trow[0] = tr.x
+            trow[1] = tr.y
+            trow[2] = tr.z
+            trow[3] = tr.theta
+            trow[4] = tr.phi
+        else:
+            write_state(state, tk, px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r, n2)
         core.step(clock.dt_s)
+        if on_filter:
+            nav_fs.update()
+            if start_k < 0 and state.valid:
+                start_k = k               # aligned: the mission starts (auv-sim arms once the filter is aligned)
         row = seen[k]
         row[0] = state.x
         row[1] = state.y
@@ -254,10 +314,15 @@ def fly(setup: FlightSetup) -> FlightResult:
         if perturb is not None:
             perturb.apply(tk * 1e-6, period_s, auv, thrust)
         impulse += (abs(thrust.item(0)) + abs(thrust.item(1)) + abs(thrust.item(2)) + abs(thrust.item(3))) * period_s
-        i = substeps
-        while i:
-            step(thrust)
-            i -= 1
+        if suite is None:
+            i = substeps
+            while i:
+                step(thrust)
+                i -= 1
+        else:                             # sitl.hil: a sample after every physics step
+            for dt_us in sub_us:
+                step(thrust)
+                suite.sample(tk + dt_us, x, sim.thrust_n)
         k += 1
         states[k] = x
         if not k & 1023 and time.perf_counter() - wall0 > wall_limit:
@@ -271,18 +336,25 @@ def fly(setup: FlightSetup) -> FlightResult:
     fl = Flight(path=setup.label, vehicle_sysid=1)
     fl.t = t_s
     fl.t_wall = np.full(n, math.nan)
-    fl.pos = seen[:n, :3].copy()
+    if on_filter:                         # judged from the truth; the estimate beside it (auv-sim --nav ekf)
+        fl.pos = truth[:n, :3].copy()
+        fl.est_pos = seen[:n, :3].copy()
+        pitch, roll = truth[:n, 3], truth[:n, 4]
+    else:
+        fl.pos = seen[:n, :3].copy()
+        pitch, roll = seen[:n, 3], seen[:n, 8]
     fl.pitch_t = t_s
-    fl.pitch_deg = np.degrees(seen[:n, 3])
+    fl.pitch_deg = np.degrees(pitch)
     fl.thrust_t = t_s
     fl.thrust_n = seen[:n, 4:8].copy()
     fl.home = (home.lat_deg, home.lon_deg, home.alt_m)
     fl.waypoints = [(w.x, w.y, w.z, w.radius_m, w.hold_s) for w in wps]
-    fl.start_s = 0.0
+    fl.start_s = start_k * period_us * 1e-6 if start_k >= 0 else 0.0
     fl.reached = reached
     fl.params = dict(params)
     fl.end_s = float(t_s[-1]) if n else 0.0
     return FlightResult(t_us=t_us[:k + 1].copy(), states=states[:k + 1].copy(), flight=fl, end=end, ticks=n,
                         wall_s=wall, saturated_ticks=sat_ticks, thrust_integral_ns=impulse,
                         waypoints=fl.waypoints, params=params,
-                        max_abs_roll_deg=float(np.degrees(np.abs(seen[:n, 8]).max())) if n else math.nan)
+                        max_abs_roll_deg=float(np.degrees(np.abs(roll).max())) if n else math.nan,
+                        nav_failsafe=nav_fs.triggered if on_filter else 0)

@@ -5,7 +5,10 @@ the mission's), uploads the mission as ``gcs.run.fly_mission`` does (global fram
 before the plant exists (so both start from the same state, as the in-process flight does), then starts
 ``auv-sitl --max-time sim_time_s --log-states`` and waits for it to finish. Returns the plant's state log
 (``sitl.hil.read_state_log`` records) and the wall time from the plant's first logged state to its exit.
-Every child is stopped by PID, also on failure.
+Every child is stopped by PID, also on failure. ``sensors`` (a preset name or a sensor file) and ``seed`` fly the
+plant's sensors (``auv-sitl --sensors --seed``, the GPS origin at home) and ``params`` are ``--param`` values of the
+autopilot (e.g. ``{"NAV_SOURCE": 1}``: on the filter; the arming is forced, as before the plant exists the filter
+cannot be aligned, and the core gives no thrust until it is).
 """
 from __future__ import annotations
 
@@ -33,7 +36,8 @@ def _free_udp_port() -> int:
 
 
 def fly_lockstep(mission: Mission, controller: str, sim_time_s: float, workdir: Path,
-                 home: Home | None = None, timeout_s: float = 600.0):
+                 home: Home | None = None, timeout_s: float = 600.0, sensors: str | None = None, seed: int = 0,
+                 params: dict | None = None):
     """(state log records, plant wall time s) of one lockstep flight (see the module docstring)."""
     from sitl.hil import read_state_log
     home = home or mission.home or Home(38.40, -9.30, 0.0)
@@ -47,14 +51,19 @@ def fly_lockstep(mission: Mission, controller: str, sim_time_s: float, workdir: 
     try:
         children.append(ChildProcess([py, "-m", "firmware_py", "--sim", f"udpout:127.0.0.1:{plant_port}",
                                       "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--controller", controller,
-                                      "--home", f"{home.lat_deg!r},{home.lon_deg!r}"],
+                                      "--home", f"{home.lat_deg!r},{home.lon_deg!r}"]
+                                     + [a for n, v in (params or {}).items() for a in ("--param", f"{n}={float(v)!r}")],
                                      workdir / f"firmware-{controller}.log"))
         client.wait_heartbeat(timeout_s=30)
         client.upload_mission(mission.to_global(home), home)
         client.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, FORCE_ARM)
         client.set_mode("AUTO")
         plant = ChildProcess([py, "-m", "sitl", "--listen", f"udpin:127.0.0.1:{plant_port}", "--max-time",
-                              repr(float(sim_time_s)), "--log-states", str(log), "--quiet"],
+                              repr(float(sim_time_s)), "--log-states", str(log), "--quiet"]
+                             + ([] if sensors is None else
+                                ["--sensors", sensors, "--seed", str(int(seed)),
+                                 "--sensor", f"gps.origin_lat_deg={home.lat_deg!r}",
+                                 "--sensor", f"gps.origin_lon_deg={home.lon_deg!r}"]),
                              workdir / f"sitl-{controller}.log")
         children.append(plant)
         end = time.monotonic() + timeout_s

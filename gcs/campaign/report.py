@@ -121,6 +121,11 @@ def summarize_campaign(rows: list[dict], spec) -> dict:
                 key = str(r["reason"]).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
         entry["failures"] = dict(sorted(reasons.items()))
+        if spec.sensors is not None:    # flown with sensors: the navigation error over every run that has one
+            nav = {m[4:]: _pct([float(r[m]) for r in rs if r.get(m) not in (None, "")])
+                   for m in ("nav_horizontal_rms_m", "nav_horizontal_max_m", "nav_depth_rms_m", "nav_depth_max_m")}
+            nav["failsafe_runs"] = sum(1 for r in rs if r.get("nav_failsafe") not in (None, "", 0, "0"))
+            entry["navigation"] = nav
         out["controllers"][lab] = entry
     # paired comparison per group: run k of PID against run k of LQR (the same world)
     comp = {}

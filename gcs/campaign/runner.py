@@ -69,9 +69,14 @@ def fly_world(spec: Spec, world: World, controller: str, params: dict):
     psi = math.atan2(math.sin(psi), math.cos(psi))
     x0 = auv.rest_state(ini["north_m"], ini["east_m"], psi)
     x0[0] = ini["speed_m_s"]
+    sensors = None
+    if spec.sensors is not None:            # [sensors]: the run's figures over the preset (sitl.sensors.with_figures)
+        from sitl.sensors import with_figures
+        sensors = with_figures(spec.sensors, world.sensors)
     setup = FlightSetup(world.mission, controller=controller, params=params, vehicle=auv, x0=x0,
                         perturb=_perturbation(world), rate_hz=spec.rate_hz, station_keep_s=spec.station_keep_s,
-                        timeout_s=spec.timeout_s, wall_limit_s=spec.wall_limit_s, label=f"run{world.run}")
+                        timeout_s=spec.timeout_s, wall_limit_s=spec.wall_limit_s, label=f"run{world.run}",
+                        sensors=sensors, sensor_seed=world.sensor_seed)
     r = fly(setup)
     return r, summarize(r.flight, station_keep_s=spec.station_keep_s)
 
@@ -84,6 +89,8 @@ def _row(spec: Spec, world: World, label: str, controller: str, group: str, r=No
         metrics = {}
     else:
         ok, reason = verdict(s, r.end)
+        if not ok and r.nav_failsafe:
+            reason = f"navigation lost, then {reason}"
         row.update(success=int(ok), reason=reason)
         te = track_errors(r.flight)
         metrics = {"mission_time_s": s["mission_time_s"], "cross_track_rms_m": te["cross_track_rms_m"],
@@ -99,12 +106,24 @@ def _row(spec: Spec, world: World, label: str, controller: str, group: str, r=No
         row[key] = metrics.get(key)
     row["group"], row["label"], row["mission"] = group, label, world.mission_name
     row.update(world.columns)
+    nav = s.get("navigation") if s is not None else None
+    if spec.sensors is not None:            # the estimate's error against the truth (gcs.summary), and the failsafe
+        for key in NAV_METRICS:
+            row[key] = None
+        if nav is not None and nav.get("samples"):
+            row["nav_horizontal_rms_m"] = nav["horizontal_rms_m"]
+            row["nav_horizontal_max_m"] = nav["horizontal_max_m"]
+            row["nav_depth_rms_m"] = nav["depth_rms_m"]
+            row["nav_depth_max_m"] = nav["depth_max_m"]
+        if r is not None:
+            row["nav_failsafe"] = r.nav_failsafe
     return row
 
 
 METRICS = ("mission_time_s", "cross_track_rms_m", "depth_rms_m", "energy_j", "cross_track_max_m", "depth_max_m",
            "max_abs_pitch_deg", "max_abs_roll_deg", "overshoot_m", "saturated_share", "waypoints_reached",
            "waypoints", "sim_time_s")
+NAV_METRICS = ("nav_horizontal_rms_m", "nav_horizontal_max_m", "nav_depth_rms_m", "nav_depth_max_m", "nav_failsafe")
 
 
 def run_batch(spec: Spec, b: int, tasks: list) -> dict:

@@ -38,7 +38,7 @@ SPEC_DIR = "specs"
 CONTROLLERS = ("pid", "lqr")
 _TOP = {"name", "description", "runs", "seed", "controllers", "station_keep_s", "rate_hz", "batch_runs",
         "timeout_s", "wall_limit_s", "params", "group", "missions", "vehicle", "current", "thrusters", "initial",
-        "report"}
+        "report", "sensors"}
 _CURRENT = {"speed_m_s", "direction_deg", "gm_sigma_m_s", "gm_tau_s"}
 _THRUSTERS = {"efficiency", "degraded_thruster", "degraded_efficiency", "lag_s", "fail_probability",
               "fail_time_s", "fail_thruster", "fail_efficiency"}
@@ -205,6 +205,8 @@ class World:
     current: dict                  # speed_m_s, direction_deg, gm_sigma_m_s, gm_tau_s
     thrusters: dict                # efficiency[4], fail_thruster, fail_time_s, fail_efficiency
     initial: dict                  # north_m, east_m, heading_deg, speed_m_s
+    sensors: dict = field(default_factory=dict)     # the sampled sensor figures by name ("imu.gyro_noise": ...)
+    sensor_seed: int = 0           # the plant's SensorSuite seed (its own stream: spawn key (2,) of the run's seed)
     columns: dict = field(default_factory=dict)     # the sampled quantities, one runs.csv column each
 
 
@@ -233,6 +235,8 @@ class Spec:
     report_x: str | None
     text_hash: str
     nominal: dict                   # the packaged vehicle file's parameters
+    sensors: object = None          # sitl.sensors.SensorSpec of [sensors] (None: no sensors, flown on the truth)
+    sensor_dists: tuple = ()        # ((figure name, Dist), ...) in file order
 
     # --------------------------------------------------------------- labels
     def labels(self) -> list[tuple[str, str, dict]]:
@@ -316,8 +320,17 @@ class Spec:
         for key, d in self.initial.items():
             ini[key] = float(d.draw(rng, ini[key]))
             cols[f"initial.{key}"] = ini[key]
+        # sensor figures: drawn last, so a spec without [sensors] draws exactly what it drew before
+        figs = {}
+        sensor_seed = 0
+        if self.sensors is not None:
+            flat = self.sensors.flat()
+            for name, d in self.sensor_dists:
+                figs[name] = float(d.draw(rng, flat[name]))
+                cols[f"sensors.{name}"] = figs[name]
+            sensor_seed = int(np.random.SeedSequence(seed, spawn_key=(2,)).generate_state(1, np.uint32)[0])
         return World(run=k, seed=seed, mission_name=mname, mission=mission, vehicle=veh, current=cur,
-                     thrusters=th, initial=ini, columns=cols)
+                     thrusters=th, initial=ini, sensors=figs, sensor_seed=sensor_seed, columns=cols)
 
     def column_names(self) -> list[str]:
         """The sampled-quantity columns of runs.csv, in order (those of run 0 plus any a later run adds)."""
@@ -405,7 +418,9 @@ def load_spec(name_or_path: str, runs: int | None = None, seed: int | None = Non
 
     from firmware_py.config.params import ParamError, build_default_table
     from firmware_py.config.gains import load_gains
+    from firmware_py.nav.navigator import declare_nav_params
     table = build_default_table(load_gains(None))
+    declare_nav_params(table)                  # NAV_SOURCE and the filter's NAV_* (flown with [sensors])
 
     def param_set(key, d):
         if not isinstance(d, dict):
@@ -546,11 +561,15 @@ def load_spec(name_or_path: str, runs: int | None = None, seed: int | None = Non
                 err(key, f"must be >= 0 s, the distribution reaches {lo:g}")
             thr[k] = d
     ini = _dists(data.get("initial", {}), "initial", _INITIAL, err)
+    rate_hz = positive("rate_hz", data.get("rate_hz", 50.0))
+    sensors, sensor_dists = _sensors(data.get("sensors"), path, rate_hz, err)
+    if sensors is not None and "NAV_SOURCE" not in params:
+        params["NAV_SOURCE"] = 1.0             # with sensors the autopilot flies on its filter unless told otherwise
     rep = data.get("report", {})
     if not isinstance(rep, dict) or set(rep) - {"x"}:
         err("report", "expected a table with x = \"<runs.csv column>\"")
     sk = positive("station_keep_s", data.get("station_keep_s", 60.0))
-    rate = positive("rate_hz", data.get("rate_hz", 50.0))
+    rate = rate_hz
     batch = integer("batch_runs", data.get("batch_runs", 4), 1)
     timeout = positive("timeout_s", data["timeout_s"]) if "timeout_s" in data else None
     wall_limit = positive("wall_limit_s", data.get("wall_limit_s", 120.0))
@@ -560,7 +579,8 @@ def load_spec(name_or_path: str, runs: int | None = None, seed: int | None = Non
                 runs=n_runs, seed=root, controllers=tuple(ctl), groups=tuple(groups), params=params,
                 station_keep_s=sk, rate_hz=rate, batch_runs=batch, timeout_s=timeout, wall_limit_s=wall_limit,
                 mission_files=tuple(files), random_share=share, random=rnd, vehicle=tuple(veh), current=cur,
-                thrusters=thr, initial=ini, report_x=rep.get("x"), text_hash=hashlib.sha256(canon.encode()).hexdigest()[:16], nominal=nominal)
+                thrusters=thr, initial=ini, report_x=rep.get("x"), text_hash=hashlib.sha256(canon.encode()).hexdigest()[:16], nominal=nominal,
+                sensors=sensors, sensor_dists=sensor_dists)
     try:
         w = spec.world(0)
     except Exception as e:            # a distribution that cannot be drawn
@@ -568,6 +588,67 @@ def load_spec(name_or_path: str, runs: int | None = None, seed: int | None = Non
     if spec.report_x is not None and spec.report_x not in w.columns:
         err("report.x", f"{spec.report_x!r} is not a sampled column ({', '.join(w.columns)})")
     return spec
+
+
+_SENSOR_PRESETS = ("ideal", "typical", "poor")
+_SET_BY_HOME = {"gps.origin_lat_deg", "gps.origin_lon_deg"}
+
+
+def _sensors(raw, spec_path: Path, rate_hz: float, err):
+    """[sensors]: ``preset`` (ideal, typical, poor, or a sensor file relative to the spec; default typical) and,
+    per sensor section, distributions over its figures (``[sensors.imu] gyro_noise = {...}``); each drawn value is
+    checked as ``auv-sitl --sensor`` checks one. (SensorSpec or None, ((name, Dist), ...))."""
+    if raw is None:
+        return None, ()
+    from sitl.hil import physics_substeps
+    from sitl.sensors import SensorFileError, load as load_sensors, read as read_sensors, with_figures
+    if not isinstance(raw, dict):
+        err("sensors", "expected a table")
+    preset = raw.get("preset", "typical")
+    if not isinstance(preset, str):
+        err("sensors.preset", f"expected a preset ({', '.join(_SENSOR_PRESETS)}) or a sensor file, got {preset!r}")
+    try:
+        if preset in _SENSOR_PRESETS:
+            base = load_sensors(preset)
+        else:
+            p = Path(preset)
+            base = read_sensors(p if p.is_absolute() else spec_path.parent / p)
+    except (SensorFileError, OSError) as e:
+        err("sensors.preset", str(getattr(e, "strerror", None) or e))
+    flat = base.flat()
+    sections = sorted({n.partition(".")[0] for n in flat})
+    dists = []
+    for sec, table in raw.items():
+        if sec == "preset":
+            continue
+        if sec not in sections:
+            err(f"sensors.{sec}", f"unknown key (expected preset or a sensor section: {', '.join(sections)})")
+        if not isinstance(table, dict):
+            err(f"sensors.{sec}", "expected a table of figures, e.g. gyro_noise = { dist = \"uniform\", rel = 0.5 }")
+        for name, v in table.items():
+            full, key = f"{sec}.{name}", f"sensors.{sec}.{name}"
+            if full not in flat:
+                err(key, f"unknown sensor figure (the {sec} figures: {', '.join(n.partition('.')[2] for n in flat if n.startswith(sec + '.'))})")
+            if full in _SET_BY_HOME:
+                err(key, "the GPS origin is the mission's home; it cannot be sampled")
+            d = parse_dist(v, key, err)
+            lo, hi = d.bounds(flat[full])
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                err(key, "the distribution must be bounded (uniform, choice, or normal with trunc)")
+            for end in (lo, hi):
+                try:
+                    with_figures(base, {full: end})
+                except SensorFileError as e:
+                    err(key, f"the distribution reaches {end:g}: {e}")
+            dists.append((full, d))
+    _period, substeps, _dt = physics_substeps(rate_hz, 0)
+    phys_hz = rate_hz * substeps
+    imu = dict(dists).get("imu.rate_hz")
+    top = imu.bounds(flat["imu.rate_hz"])[1] if imu is not None else flat["imu.rate_hz"]
+    if top > phys_hz + 1e-9:
+        err("sensors.imu.rate_hz" if imu is not None else "sensors.preset",
+            f"IMU rate {top:g} Hz exceeds the physics rate {phys_hz:g} Hz (rate_hz {rate_hz:g} x {substeps} sub-steps)")
+    return base, tuple(dists)
 
 
 def _dists(raw, section: str, allowed: set, err) -> dict:

@@ -50,6 +50,13 @@ def test_shipped_campaigns_load():
     ("TOP:colour = 1\n", "colour"),
     ("TOP:batch_runs = 0\n", "batch_runs"),
     ("TOP:controllers = [\"pid\", \"mpc\"]\n", "controllers"),
+    ("[sensors]\npreset = \"great\"\n", "sensors.preset"),
+    ("[sensors.sonar]\nnoise = 1\n", "sensors.sonar"),
+    ("[sensors.imu]\ngyro_nosie = 1e-4\n", "sensors.imu.gyro_nosie"),
+    ("[sensors.dvl]\nnoise = { dist = \"uniform\", low = -0.01, high = 0.02 }\n", "sensors.dvl.noise"),
+    ("[sensors.imu]\ngyro_noise = { dist = \"normal\", rel = 0.2 }\n", "sensors.imu.gyro_noise"),
+    ("[sensors.gps]\norigin_lat_deg = 10.0\n", "sensors.gps.origin_lat_deg"),
+    ("[sensors.imu]\nrate_hz = { dist = \"uniform\", low = 100, high = 400 }\n", "sensors.imu.rate_hz"),
 ])
 def test_a_bad_spec_is_one_line_naming_the_key(tmp_path, capsys, extra, key):
     p = _spec(tmp_path, extra)
@@ -124,3 +131,68 @@ turn_deg = [30.0, 60.0]
             h2 = math.atan2(pts[i][1] - pts[i - 1][1], pts[i][0] - pts[i - 1][0])
             turn = abs(math.degrees(math.atan2(math.sin(h2 - h1), math.cos(h2 - h1))))
             assert 30.0 - 0.5 <= turn <= 60.0 + 0.5, turn
+
+
+SENSORS = """
+[current]
+speed_m_s = { dist = "uniform", low = 0.0, high = 0.2 }
+[sensors]
+preset = "typical"
+[sensors.imu]
+gyro_noise = { dist = "uniform", rel = 0.5 }
+[sensors.dvl]
+seabed_depth_m = { dist = "choice", values = [30.0, 60.0] }
+"""
+
+
+def test_sensor_figures_are_sampled_by_name_after_the_other_draws(tmp_path):
+    """[sensors]: every figure by its name, drawn after everything else, so adding sensors to a campaign leaves its
+    worlds as they were; each run has its own sensor seed, the same for every controller; NAV_SOURCE 1 unless set."""
+    from sitl.sensors import load
+    plain = load_spec(str(_spec(tmp_path, SENSORS.split("[sensors]")[0], "plain.toml")))
+    s = load_spec(str(_spec(tmp_path, SENSORS)))
+    assert plain.sensors is None and plain.params.get("NAV_SOURCE") is None
+    assert s.params["NAV_SOURCE"] == 1.0 and all(p["NAV_SOURCE"] == 1.0 for _l, _c, p in s.labels())
+    nominal = load("typical").get("imu", "gyro_noise")
+    seeds = set()
+    for k in range(4):
+        w, w0 = s.world(k), plain.world(k)
+        assert w.current == w0.current and w.mission_name == w0.mission_name
+        assert {c: v for c, v in w.columns.items() if not c.startswith("sensors.")} == w0.columns
+        g = w.sensors["imu.gyro_noise"]
+        assert 0.5 * nominal <= g <= 1.5 * nominal and g != nominal
+        assert w.columns["sensors.imu.gyro_noise"] == g and w.sensors["dvl.seabed_depth_m"] in (30.0, 60.0)
+        assert s.world(k).sensor_seed == w.sensor_seed
+        seeds.add(w.sensor_seed)
+    assert len(seeds) == 4
+    assert "sensors.imu.gyro_noise" in s.column_names()
+    on_truth = load_spec(str(_spec(tmp_path, SENSORS + "[params]\nNAV_SOURCE = 0\n", "truth.toml")))
+    assert on_truth.params["NAV_SOURCE"] == 0.0
+
+
+def test_a_run_with_sensors_flies_its_sampled_figures_on_the_filter(tmp_path):
+    """The runner's flight of a world with sensors is the in-process flight on the preset with that run's figures
+    and sensor seed, on the filter; its row holds the figures and the navigation error."""
+    from gcs.campaign.flight import FlightSetup, fly
+    from gcs.campaign.runner import NAV_METRICS, fly_world, run_batch
+    from sitl.sensors import load, with_figures
+    p = tmp_path / "s.toml"
+    p.write_text("controllers = \"lqr\"\ntimeout_s = 60\n" + BASE + """
+[sensors]
+preset = "typical"
+[sensors.imu]
+accel_bias = { dist = "uniform", low = 0.05, high = 0.2 }
+""")
+    s = load_spec(str(p), runs=1)
+    w = s.world(0)
+    r, summ = fly_world(s, w, "lqr", s.labels()[0][2])
+    same = fly(FlightSetup(w.mission, controller="lqr", params={"NAV_SOURCE": 1}, vehicle=None, timeout_s=60.0,
+                           sensors=with_figures(load("typical"), w.sensors), sensor_seed=w.sensor_seed))
+    assert np.array_equal(r.states, same.states)
+    nominal = fly(FlightSetup(w.mission, controller="lqr", params={"NAV_SOURCE": 1}, timeout_s=60.0,
+                              sensors=load("typical"), sensor_seed=w.sensor_seed))
+    assert not np.array_equal(r.states, nominal.states)        # the sampled bias did reach the plant
+    assert r.flight.est_pos is not None and summ["navigation"]["samples"] > 0
+    row = run_batch(s, 0, [(0, 0)])["rows"][0]
+    assert row["sensors.imu.accel_bias"] == w.sensors["imu.accel_bias"]
+    assert set(NAV_METRICS) <= set(row) and row["nav_horizontal_rms_m"] > 0.0 and row["nav_failsafe"] == 0

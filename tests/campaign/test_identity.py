@@ -65,3 +65,28 @@ def test_in_process_flight_equals_the_lockstep_processes_at_every_tick(spawn, tm
         s = summarize(r.flight)
         assert [w for w, _t in r.flight.reached] == [1, 2, 3, 4], (ctl, r.flight.reached)
         assert s["station_keeping"]["duration_s"] >= 60.0 and all(s["checks"].values()), (ctl, s["checks"])
+
+
+def test_on_the_filter_too_the_in_process_flight_equals_the_lockstep_processes(tmp_path):
+    """With the plant's ``typical`` sensors and NAV_SOURCE 1 (the autopilot flies on its filter): the same sensor
+    frames reach the same navigator, so the plant state is equal bit for bit at every tick, alignment included
+    (no thrust until the filter is aligned), in the processes (``fly_lockstep``: auv-sitl --sensors typical --seed 3)
+    and in one process."""
+    from gcs.campaign.lockstep import fly_lockstep
+    from sitl.sensors import load as load_sensors
+    mission = load_mission(table1_path())
+    sim_s = 40.0
+    log, _wall = fly_lockstep(mission, "lqr", sim_s, tmp_path, sensors="typical", seed=3, params={"NAV_SOURCE": 1})
+    r = fly(FlightSetup(mission, controller="lqr", max_time_s=sim_s, sensors=load_sensors("typical"), sensor_seed=3,
+                        params={"NAV_SOURCE": 1}))
+    assert len(log) == int(sim_s * 50) + 1 == len(r.states)
+    diff = np.nonzero(np.any(log["x"] != r.states, axis=1))[0]
+    assert diff.size == 0, f"first differing tick {diff[:1]}"
+    # not a trivial flight: the vehicle sat still while the filter aligned, then flew on the estimate
+    still = int(round(r.flight.start_s * 50))
+    assert 0 < still < 200 and np.all(np.abs(r.states[:still, 0]) < 1e-9) and r.states[-1, 6] > 10.0
+    assert r.flight.est_pos is not None and not np.array_equal(r.flight.est_pos, r.flight.pos)
+    # another sensor seed is another flight: the frames do reach the autopilot
+    other = fly(FlightSetup(mission, controller="lqr", max_time_s=sim_s, sensors=load_sensors("typical"),
+                            sensor_seed=4, params={"NAV_SOURCE": 1}))
+    assert not np.array_equal(other.states, r.states)
