@@ -3,9 +3,10 @@
 ``nav_part(steps)`` returns the figures; ``python -m firmware_py.bench --core`` includes them:
 
 - ``ekf_step_us_median`` / ``_p99``: one IMU prediction (the filter's per-sample work, 200 Hz in ``typical``)
-- ``ekf_update_{depth,heading,dvl,gps}_us_median``: one update of each aiding sensor
+- ``ekf_update_{depth,heading,dvl,gps,gravity}_us_median``: one update of each aiding sensor (gravity: the
+  unaided gravity reference)
 - ``ekf_alloc_peak_bytes``: the traced peak above a no-op harness's while a sensor sequence is replayed (a
-  prediction every step, a depth and a heading update every 4, a DVL update every 25, a GPS update every 40);
+  prediction every step, a depth and a heading update every 4, a DVL update every 25, a GPS update every 40, a gravity update every 200);
   any temporary a step makes shows here at its size. ``ekf_alloc_bytes_per_step``: the growth of that peak per
   added step between a stretch and one four times longer (anything a step keeps shows here).
   ``ekf_alloc_traced_steps``
@@ -66,6 +67,8 @@ def _sequence(e: ErrorStateEkf, g1: float, g2: float, g3: float):
             e.update_velocity_body(1.0, 0.0, 0.0, 1e-4, g3)
         if k % 40 == 0:
             e.update_ne(e.px, e.py, 4.0, g2)
+        if k % 200 == 0:
+            e.update_gravity(ax, ay, az, 2.5e-3, g3)     # the unaided gravity reference, once a second
     return step
 
 
@@ -122,6 +125,8 @@ def nav_part(steps: int = 20_000) -> dict:
                                                 times)[0]
     res["ekf_update_dvl_us_median"] = _time(lambda k: e.update_velocity_body(1.0, 0.0, 0.0, 1e-4, g3), m, times)[0]
     res["ekf_update_gps_us_median"] = _time(lambda k: e.update_ne(e.px, e.py, 4.0, g2), m, times)[0]
+    res["ekf_update_gravity_us_median"] = _time(lambda k: e.update_gravity(0.0, 0.02, -9.81, 2.5e-3, g3), m,
+                                                times)[0]
     n_alloc = max(4000, min(steps, 20_000))
     rows = [(k, *(float(v) for v in imu[k % steps])) for k in range(n_alloc)]
     peaks = []
@@ -152,7 +157,7 @@ def format_nav(res: dict) -> str:
              f"  prediction: median {res['ekf_step_us_median']} us, p99 {res['ekf_step_us_p99']} us",
              f"  updates (median): depth {res['ekf_update_depth_us_median']} us, heading "
              f"{res['ekf_update_heading_us_median']} us, DVL {res['ekf_update_dvl_us_median']} us, GPS "
-             f"{res['ekf_update_gps_us_median']} us",
+             f"{res['ekf_update_gps_us_median']} us, gravity {res['ekf_update_gravity_us_median']} us",
              f"  allocated per step: {res['ekf_alloc_bytes_per_step']} B, peak {res['ekf_alloc_peak_bytes']} B over "
              f"{res['ekf_alloc_traced_steps']} steps; "
              f"GC runs: {res['ekf_gc_runs_during_traced_steps']}"]

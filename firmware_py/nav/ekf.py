@@ -8,7 +8,7 @@ attitude error local (body frame): R_true = R (I + [dtheta]x).
 - ``predict(ax, ay, az, gx, gy, gz, dt)``: one IMU sample (specific force, body rates): the nominal state by
   Sola eq. (260), P <- F P F^T + Q with F of eq. (269) and Q of eq. (270) built from noise densities
 - ``update_depth`` (pressure), ``update_velocity_body`` (DVL), ``update_heading`` (compass), ``update_ne``
-  (GPS): each returns its innovation test ratio (NIS / gate threshold); above 1 the measurement is rejected
+  (GPS), ``update_gravity`` (the mean specific force as a gravity reference, while unaided): each returns its innovation test ratio (NIS / gate threshold); above 1 the measurement is rejected
   and nothing changes. Accepted: K = P H^T S^-1, Joseph-form covariance update, the error injected into the
   nominal state and reset to zero (the reset Jacobian is taken as identity, Sola section 6.3: G ~ I for small
   dtheta), P symmetrized.
@@ -251,6 +251,41 @@ class ErrorStateEkf:
         wk.y[0] = z - self.pz
         wk.R[0, 0] = var
         return self._update(wk, gate)
+
+    def update_gravity(self, fx: float, fy: float, fz: float, var: float, gate: float) -> float:
+        """The mean specific force (m/s^2, body) as the gravity seen by a vehicle that is not accelerating:
+        h = -R^T g + b_a. With R_true = R (I + [dtheta]x), R_true^T g = R^T g - [dtheta]x R^T g, so
+        H_theta = -[R^T g]x and H_ba = I: roll and pitch (with the horizontal accelerometer bias, which the
+        levelling cannot tell from them). ``var`` covers the vehicle's own accelerations over the mean."""
+        wk = self._w[3]
+        H = wk.H
+        H.fill(0.0)
+        g = self.g
+        gx, gy, gz = g * self.r20, g * self.r21, g * self.r22      # R^T g (R's third row)
+        H[0, 7], H[0, 8] = gz, -gy                # -[gb]x = [[0, gz, -gy], [-gz, 0, gx], [gy, -gx, 0]]
+        H[1, 6], H[1, 8] = -gz, gx
+        H[2, 6], H[2, 7] = gy, -gx
+        H[0, 12] = H[1, 13] = H[2, 14] = 1.0
+        y = wk.y
+        y[0] = fx - (self.bax - gx)
+        y[1] = fy - (self.bay - gy)
+        y[2] = fz - (self.baz - gz)
+        R = wk.R
+        R[0, 0] = R[1, 1] = R[2, 2] = var
+        return self._update(wk, gate)
+
+    def reset_depth(self, z: float, var: float) -> None:
+        """Put the depth at a pressure depth (the filter refused it too long): p_z set, the vertical velocity
+        zeroed, their rows and columns of P cleared, the depth's variance ``var`` (slow path)."""
+        self.pz = float(z)
+        self.vz = 0.0
+        P = self.P
+        P[2, :] = 0.0
+        P[:, 2] = 0.0
+        P[5, :] = 0.0
+        P[:, 5] = 0.0
+        P[2, 2] = var
+        P[5, 5] = 0.04                            # (0.2 m/s)^2: what a vehicle rises or sinks at, at most
 
     def update_ne(self, north: float, east: float, var: float, gate: float) -> float:
         """Horizontal position (m about home) from GPS."""

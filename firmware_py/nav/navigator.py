@@ -50,6 +50,13 @@ NAV_PARAMS: tuple[ParamDef, ...] = (
              "GPS fixes refused by the gate for this long: the horizontal position is reset to the fix"),
     ParamDef("NAV_DVL_RESET", 2.0, "s", 0.2, 600.0,
              "DVL velocities refused by the gate for this long: the velocity is reset to the DVL's"),
+    ParamDef("NAV_DEPTH_RESET", 2.0, "s", 0.2, 600.0,
+             "Pressure depths refused by the gate for this long: the depth is reset to the pressure's"),
+    ParamDef("NAV_GRAV_NSE", 0.05, "m/s^2", 0.0, 10.0,
+             "Unaided: noise of the 1 s mean specific force fused as gravity (levels roll and pitch while neither "
+             "DVL nor GPS is accepted); 0 disables it"),
+    ParamDef("NAV_GRAV_AFTER", 2.0, "s", 0.0, 600.0,
+             "Unaided: neither a DVL velocity nor a GPS fix accepted for this long before gravity is fused"),
     ParamDef("NAV_ALIGN_TIME", 1.0, "s", 0.05, 60.0, "Alignment: IMU averaging time at rest"),
     ParamDef("NAV_POS_INIT", 2.0, "m", 0.01, 1000.0, "Alignment without a GPS fix: home, with this uncertainty"),
     ParamDef("NAV_RHO", 1025.0, "kg/m^3", 900.0, 1100.0, "Water density for depth from pressure"),
@@ -106,8 +113,8 @@ class Navigator:
         self.ratio_vel = self.ratio_pos_h = self.ratio_pos_v = self.ratio_mag = 0.0
         self.last_dvl_ok_us = -1
         self.last_gps_ok_us = -1
-        self.rejected = {"dvl": 0, "gps": 0, "depth": 0, "heading": 0}
-        self.accepted = {"dvl": 0, "gps": 0, "depth": 0, "heading": 0}
+        self.rejected = {"dvl": 0, "gps": 0, "depth": 0, "heading": 0, "gravity": 0}
+        self.accepted = {"dvl": 0, "gps": 0, "depth": 0, "heading": 0, "gravity": 0}
         self.nav_lost = False
         self.lost_reason = ""
         self.imu_count = 0
@@ -115,6 +122,13 @@ class Navigator:
         self._gps_refused_since = -1
         self.dvl_resets = 0
         self._dvl_refused_since = -1
+        self.depth_resets = 0
+        self._depth_refused_since = -1
+        self.ratio_grav = 0.0
+        # the unaided gravity reference: specific-force sums over the current 1 s window
+        self._gfx = self._gfy = self._gfz = 0.0
+        self._gn = 0
+        self._g_t0 = -1
         # alignment accumulators
         self._sax = self._say = self._saz = 0.0
         self._n_align = 0
@@ -152,6 +166,9 @@ class Navigator:
         self.fs_dvl_us = round(p("NAV_FS_DVL") * 1e6)
         self.gps_reset_us = round(p("NAV_GPS_RESET") * 1e6)
         self.dvl_reset_us = round(p("NAV_DVL_RESET") * 1e6)
+        self.depth_reset_us = round(p("NAV_DEPTH_RESET") * 1e6)
+        self.var_grav = p("NAV_GRAV_NSE") ** 2
+        self.grav_after_us = round(p("NAV_GRAV_AFTER") * 1e6)
 
     def reset(self) -> None:
         """Start the alignment again (the plant restarted)."""
@@ -165,6 +182,8 @@ class Navigator:
         self.nav_lost = False
         self._gps_refused_since = -1
         self._dvl_refused_since = -1
+        self._depth_refused_since = -1
+        self._g_t0 = -1
 
     # ------------------------------------------------------------------ sensor entry points
     def on_imu(self, t_us: int, ax: float, ay: float, az: float, gx: float, gy: float, gz: float) -> bool:
@@ -182,6 +201,8 @@ class Navigator:
                 dt = 0.1
             self.ekf.predict(ax, ay, az, gx, gy, gz, dt)
             self._check_lost(t_us)
+            if self.var_grav > 0.0:
+                self._gravity(t_us, ax, ay, az)
         else:
             if self._t_align0 < 0:
                 self._t_align0 = t_us
@@ -191,6 +212,33 @@ class Navigator:
             self._n_align += 1
             self._try_align(t_us)
         return True
+
+    def _gravity(self, t_us: int, ax: float, ay: float, az: float) -> None:
+        """Unaided (no DVL or GPS accepted for NAV_GRAV_AFTER s): once a second, the mean specific force as gravity,
+        so that roll and pitch stay observed (a tilt error would otherwise turn gravity into a horizontal
+        acceleration and run the dead reckoning away). Skipped while the mean is off g by more than 0.5 m/s^2."""
+        if self._g_t0 < 0:
+            self._g_t0 = t_us
+        self._gfx += ax
+        self._gfy += ay
+        self._gfz += az
+        self._gn += 1
+        if t_us - self._g_t0 < 1_000_000:
+            return
+        n = self._gn
+        fx, fy, fz = self._gfx / n, self._gfy / n, self._gfz / n
+        self._gfx = self._gfy = self._gfz = 0.0
+        self._gn = 0
+        self._g_t0 = t_us
+        last = self.last_dvl_ok_us if self.last_dvl_ok_us > self.last_gps_ok_us else self.last_gps_ok_us
+        if t_us - last <= self.grav_after_us:
+            return
+        e = self.ekf
+        if abs(math.sqrt(fx * fx + fy * fy + fz * fz) - e.g) > 0.5:
+            return
+        r = e.update_gravity(fx, fy, fz, self.var_grav, self.gate3)
+        self.ratio_grav = r
+        self._count("gravity", r)
 
     def on_mag(self, t_us: int, mx: float, my: float, mz: float) -> None:
         if t_us <= self.mag_us:
@@ -208,9 +256,17 @@ class Navigator:
         self.press_us = t_us
         self.press_hpa = hpa
         if self.aligned:
-            r = self.ekf.update_depth(self.depth_from(hpa), self.var_depth, self.gate1)
+            z = self.depth_from(hpa)
+            r = self.ekf.update_depth(z, self.var_depth, self.gate1)
             self.ratio_pos_v = r
-            self._count("depth", r)
+            if self._count("depth", r):
+                self._depth_refused_since = -1
+            elif self._depth_refused_since < 0:
+                self._depth_refused_since = t_us
+            elif t_us - self._depth_refused_since > self.depth_reset_us:
+                self.ekf.reset_depth(z, self.var_depth)     # the pressure agrees with itself, not with us
+                self.depth_resets += 1
+                self._depth_refused_since = -1
 
     def on_dvl(self, t_us: int, u: float, v: float, w: float, var: float) -> None:
         """Body-frame velocity over ground (m/s) with its variance (NaN or <= 0: NAV_DVL_NSE)."""

@@ -11,7 +11,7 @@ from firmware_py.bench.nav import _filter, _inputs, _sequence, _traced
 from firmware_py.nav.ekf import ErrorStateEkf, chi2_gate
 from sitl.sensors import load
 from sitl.vehicle import load_vehicle
-from tests.nav.offline import Flight, consistent_params, consistent_spec
+from tests.nav.offline import Flight, consistent_params, consistent_spec, nav_params, spec_of
 
 
 def _cruise(t, x):
@@ -153,3 +153,72 @@ def test_dvl_refused_too_long_resets_the_velocity_to_the_dvl():
     assert f.nav.rejected["dvl"] >= 3 and f.nav.dvl_resets == 0
     f.run(1.5, _cruise)
     assert f.nav.dvl_resets == 1 and np.linalg.norm(f.error()[0][3:6]) < 0.1
+
+
+def test_the_gravity_update_jacobian_matches_a_numerical_derivative():
+    """h = -R^T g + b_a: the H of ``update_gravity`` against finite differences of the error state."""
+    e = ErrorStateEkf()
+    e.reset(1.0, 2.0, 5.0, 0.5, 0.1, 0.0, math.radians(7.0), math.radians(-12.0), math.radians(130.0))
+    e.bax, e.bay, e.baz = 0.02, -0.03, 0.01
+
+    def h(ekf):
+        return np.array([ekf.bax - ekf.g * ekf.r20, ekf.bay - ekf.g * ekf.r21, ekf.baz - ekf.g * ekf.r22])
+    h0 = h(e)
+    probe = ErrorStateEkf()
+    probe.reset(1.0, 2.0, 5.0, 0.5, 0.1, 0.0, math.radians(7.0), math.radians(-12.0), math.radians(130.0))
+    probe.bax, probe.bay, probe.baz = e.bax, e.bay, e.baz
+    probe._rot()
+    probe.update_gravity(*h0, 1e12, 1e30)                          # fills H; the update itself is nil
+    H = probe._w[3].H
+    eps = 1e-7
+    for j in list(range(6, 9)) + list(range(12, 15)):
+        f = ErrorStateEkf()
+        f.reset(1.0, 2.0, 5.0, 0.5, 0.1, 0.0, math.radians(7.0), math.radians(-12.0), math.radians(130.0))
+        f.bax, f.bay, f.baz = e.bax, e.bay, e.baz
+        dx = np.zeros(15)
+        dx[j] = eps
+        f._inject(dx)
+        np.testing.assert_allclose((h(f) - h0) / eps, H[:, j], atol=2e-5)
+    assert np.all(H[:, :6] == 0.0) and np.all(H[:, 9:12] == 0.0)
+
+
+def _unaided(grav_nse):
+    """120 s under way at 10 m with no bottom lock (the seabed out of reach) and no GPS, a gyro bias twice the
+    filter's prior: only the gravity reference (or nothing) observes roll and pitch."""
+    spec = spec_of("typical", [("gyro_bias = 8.7e-4", "gyro_bias = 4.0e-3"),
+                               ("seabed_depth_m = 40.0", "seabed_depth_m = 400.0")])
+    f = Flight(spec, seed=7, x0=_submerged(), params=nav_params(NAV_SOURCE=1, NAV_GRAV_NSE=grav_nse))
+    f.run(120.0, _cruise)
+    d, P = f.error()
+    return f, d, P
+
+
+def test_unaided_the_gravity_reference_keeps_roll_and_pitch_and_the_dead_reckoning_bounded():
+    off, d_off, _ = _unaided(0.0)
+    on, d_on, P_on = _unaided(0.05)
+    assert off.suite.counts["dvl_no_lock"] > 900 and off.nav.accepted["dvl"] == 0 and off.nav.accepted["gps"] == 0
+    assert off.nav.accepted["gravity"] == 0 and on.nav.accepted["gravity"] > 100
+    tilt_off = math.degrees(math.hypot(d_off[6], d_off[7]))
+    tilt_on = math.degrees(math.hypot(d_on[6], d_on[7]))
+    h_off, h_on = math.hypot(d_off[0], d_off[1]), math.hypot(d_on[0], d_on[1])
+    assert tilt_off > 4.0 and h_off > 1000.0, (tilt_off, h_off)       # without it: the estimate runs away
+    # with it the tilt stays near what the accelerometer bias allows (the levelling cannot tell them apart) and
+    # the dead reckoning drifts at a fifth of the pace; it still drifts: unaided inertial navigation does
+    assert tilt_on < 0.5 * tilt_off and h_on < 0.25 * h_off, (tilt_on, h_on)
+    # with a gyro bias twice its prior the filter is over-confident (sigma well under the error) but knows it is
+    # lost: its uncertainty is past NAV_FS_POS, so the navigation failsafe triggers
+    assert math.sqrt(P_on[0, 0] + P_on[1, 1]) > 10.0 and on.nav.nav_lost and off.nav.nav_lost
+    assert abs(d_on[2]) < 0.5                                        # the pressure keeps the depth
+
+
+def test_depth_refused_too_long_resets_to_the_pressure():
+    spec = consistent_spec()
+    f = Flight(spec, seed=4, x0=_submerged(), params=consistent_params(spec, NAV_DEPTH_RESET=1.0))
+    f.run(3.0, _cruise)
+    e = f.nav.ekf
+    e.pz += 20.0                                                  # a depth jump the filter is sure of
+    e.P[2, 2] = 1e-6
+    f.run(0.5, _cruise)
+    assert f.nav.rejected["depth"] >= 3 and f.nav.depth_resets == 0
+    f.run(1.5, _cruise)
+    assert f.nav.depth_resets == 1 and abs(f.error()[0][2]) < 0.2
