@@ -101,11 +101,15 @@ def test_one_process_writes_the_public_files(reference):
         assert (reference / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_two_workers_and_a_dask_local_cluster_give_identical_files(spec_file, reference, tmp_path):
+def test_two_workers_and_a_dask_local_cluster_give_identical_files(spec_file, reference, tmp_path, spawn):
     pytest.importorskip("distributed")
     spec = load_spec(str(spec_file))
     run_campaign(spec, tmp_path / "pool", workers=2, plots=False)
-    run_campaign(spec, tmp_path / "dask", workers=2, dask="local", plots=False)
+    # the Dask campaign as its users start it, in a process of its own: a LocalCluster's client threads outlive
+    # their cluster for a while, and in this process they would be there for every later test
+    p = spawn([PYTHON, "-m", "gcs.campaign", "run", str(spec_file), "--workers", "2", "--dask", "local",
+               "--out", str(tmp_path / "dask"), "--quiet", "--no-plots"], name="campaign-dask")
+    assert p.popen.wait(240) == 0, p.output()
     ref = (reference / "runs.csv").read_bytes()
     assert (tmp_path / "pool" / "runs.csv").read_bytes() == ref
     assert (tmp_path / "dask" / "runs.csv").read_bytes() == ref
