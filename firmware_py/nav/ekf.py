@@ -287,6 +287,32 @@ class ErrorStateEkf:
         P[2, 2] = var
         P[5, 5] = 0.04                            # (0.2 m/s)^2: what a vehicle rises or sinks at, at most
 
+    def reset_tilt(self, fx: float, fy: float, fz: float, tilt_var: float, bias_var: float) -> None:
+        """Level again from a mean specific force (gravity refused too long): roll and pitch as at alignment,
+        the heading kept, the horizontal accelerometer bias zeroed; the rows and columns of P of roll, pitch and
+        that bias cleared, their variances ``tilt_var`` and ``bias_var``, correlated as at alignment (slow path)."""
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.sqrt(fy * fy + fz * fz))
+        yaw = math.atan2(self.r10, self.r00)
+        cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+        cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+        cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+        self.qw = cr * cp * cy + sr * sp * sy
+        self.qx = sr * cp * cy - cr * sp * sy
+        self.qy = cr * sp * cy + sr * cp * sy
+        self.qz = cr * cp * sy - sr * sp * cy
+        self.bax = self.bay = 0.0
+        P = self.P
+        for i in (6, 7, 12, 13):
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+        P[6, 6] = P[7, 7] = tilt_var
+        P[12, 12] = P[13, 13] = bias_var
+        c = bias_var / self.g
+        P[6, 13] = P[13, 6] = c
+        P[7, 12] = P[12, 7] = -c
+        self._rot()
+
     def update_ne(self, north: float, east: float, var: float, gate: float) -> float:
         """Horizontal position (m about home) from GPS."""
         wk = self._w[2]

@@ -53,10 +53,12 @@ NAV_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("NAV_DEPTH_RESET", 2.0, "s", 0.2, 600.0,
              "Pressure depths refused by the gate for this long: the depth is reset to the pressure's"),
     ParamDef("NAV_GRAV_NSE", 0.05, "m/s^2", 0.0, 10.0,
-             "Unaided: noise of the 1 s mean specific force fused as gravity (levels roll and pitch while neither "
-             "DVL nor GPS is accepted); 0 disables it"),
+             "Without the DVL: noise of the 1 s mean specific force fused as gravity (levels roll and pitch while no "
+             "DVL velocity is accepted); 0 disables it"),
     ParamDef("NAV_GRAV_AFTER", 2.0, "s", 0.0, 600.0,
-             "Unaided: neither a DVL velocity nor a GPS fix accepted for this long before gravity is fused"),
+             "Without the DVL: no DVL velocity accepted for this long before gravity is fused"),
+    ParamDef("NAV_GRAV_RESET", 5.0, "s", 0.5, 600.0,
+             "Without the DVL: gravity refused by the gate for this long: roll and pitch are levelled again from it"),
     ParamDef("NAV_ALIGN_TIME", 1.0, "s", 0.05, 60.0, "Alignment: IMU averaging time at rest"),
     ParamDef("NAV_POS_INIT", 2.0, "m", 0.01, 1000.0, "Alignment without a GPS fix: home, with this uncertainty"),
     ParamDef("NAV_RHO", 1025.0, "kg/m^3", 900.0, 1100.0, "Water density for depth from pressure"),
@@ -125,6 +127,8 @@ class Navigator:
         self.depth_resets = 0
         self._depth_refused_since = -1
         self.ratio_grav = 0.0
+        self.tilt_resets = 0
+        self._grav_refused_since = -1
         # the unaided gravity reference: specific-force sums over the current 1 s window
         self._gfx = self._gfy = self._gfz = 0.0
         self._gn = 0
@@ -169,6 +173,7 @@ class Navigator:
         self.depth_reset_us = round(p("NAV_DEPTH_RESET") * 1e6)
         self.var_grav = p("NAV_GRAV_NSE") ** 2
         self.grav_after_us = round(p("NAV_GRAV_AFTER") * 1e6)
+        self.grav_reset_us = round(p("NAV_GRAV_RESET") * 1e6)
 
     def reset(self) -> None:
         """Start the alignment again (the plant restarted)."""
@@ -183,6 +188,7 @@ class Navigator:
         self._gps_refused_since = -1
         self._dvl_refused_since = -1
         self._depth_refused_since = -1
+        self._grav_refused_since = -1
         self._g_t0 = -1
 
     # ------------------------------------------------------------------ sensor entry points
@@ -214,7 +220,7 @@ class Navigator:
         return True
 
     def _gravity(self, t_us: int, ax: float, ay: float, az: float) -> None:
-        """Unaided (no DVL or GPS accepted for NAV_GRAV_AFTER s): once a second, the mean specific force as gravity,
+        """Without the DVL (none accepted for NAV_GRAV_AFTER s): once a second, the mean specific force as gravity,
         so that roll and pitch stay observed (a tilt error would otherwise turn gravity into a horizontal
         acceleration and run the dead reckoning away). Skipped while the mean is off g by more than 0.5 m/s^2."""
         if self._g_t0 < 0:
@@ -230,15 +236,24 @@ class Navigator:
         self._gfx = self._gfy = self._gfz = 0.0
         self._gn = 0
         self._g_t0 = t_us
-        last = self.last_dvl_ok_us if self.last_dvl_ok_us > self.last_gps_ok_us else self.last_gps_ok_us
-        if t_us - last <= self.grav_after_us:
-            return
+        if t_us - self.last_dvl_ok_us <= self.grav_after_us:
+            self._grav_refused_since = -1
+            return                            # the DVL observes roll and pitch (a GPS fix does not: it still runs)
         e = self.ekf
         if abs(math.sqrt(fx * fx + fy * fy + fz * fz) - e.g) > 0.5:
             return
         r = e.update_gravity(fx, fy, fz, self.var_grav, self.gate3)
         self.ratio_grav = r
-        self._count("gravity", r)
+        if self._count("gravity", r):
+            self._grav_refused_since = -1
+        elif self._grav_refused_since < 0:
+            self._grav_refused_since = t_us
+        elif t_us - self._grav_refused_since > self.grav_reset_us:
+            sa = self.params.get("NAV_ACC_BIAS0")     # the attitude ran away from gravity: level again
+            tilt = math.atan2(sa, e.g) + 1e-3
+            e.reset_tilt(fx, fy, fz, tilt * tilt, sa * sa)
+            self.tilt_resets += 1
+            self._grav_refused_since = -1
 
     def on_mag(self, t_us: int, mx: float, my: float, mz: float) -> None:
         if t_us <= self.mag_us:

@@ -222,3 +222,21 @@ def test_depth_refused_too_long_resets_to_the_pressure():
     assert f.nav.rejected["depth"] >= 3 and f.nav.depth_resets == 0
     f.run(1.5, _cruise)
     assert f.nav.depth_resets == 1 and abs(f.error()[0][2]) < 0.2
+
+
+def test_gravity_refused_too_long_levels_roll_and_pitch_again():
+    """Without the DVL, an attitude the filter is sure of but 20 deg off: gravity is refused by its gate, and after
+    NAV_GRAV_RESET s the filter levels again from it (as at alignment), the heading kept."""
+    spec = spec_of("typical", [("seabed_depth_m = 40.0", "seabed_depth_m = 400.0")])
+    f = Flight(spec, seed=6, x0=_submerged(), params=nav_params(NAV_SOURCE=1, NAV_GRAV_RESET=3.0))
+    f.run(6.0)                                                    # aligned, then still (rising slowly)
+    e = f.nav.ekf
+    psi = math.atan2(e.r10, e.r00)
+    e.reset_tilt(0.0, -9.81 * math.sin(math.radians(20.0)), -9.81 * math.cos(math.radians(20.0)), 1e-8, 1e-8)
+    assert abs(math.degrees(f.error()[0][6]) + 20.0) < 1.0        # 20 deg of roll error, sure of it
+    f.run(3.5)
+    assert f.nav.rejected["gravity"] >= 2 and f.nav.tilt_resets == 0
+    f.run(3.0)
+    d, _ = f.error()
+    assert f.nav.tilt_resets == 1 and math.degrees(math.hypot(d[6], d[7])) < 1.0
+    assert abs(math.atan2(e.r10, e.r00) - psi) < math.radians(2.0)

@@ -83,7 +83,7 @@ def wrap_pi(a: float) -> float:
 G_IDLE = 0       # nothing to do: zero speed, hold heading and depth where they are
 G_MISSION = 1    # follow the mission (AUTO), station keeping at the last waypoint
 G_HOLD = 2       # station keeping about a fixed point (POSHOLD / GUIDED)
-G_DEPTH = 3      # hold heading and a fixed depth, no surge (ALT_HOLD, SURFACE)
+G_DEPTH = 3      # hold heading and a fixed depth (ALT_HOLD: surge from the stick; SURFACE: no surge thrust)
 G_ATTITUDE = 4   # hold heading and pitch 0, no surge, no depth loop (STABILIZE)
 
 
@@ -317,7 +317,9 @@ class Guidance:
             sp.psi_r = self.psi_hold
             sp.theta_r = 0.0
             sp.u_d = u_d
-            sp.speed_active = mode == G_DEPTH or mode == G_ATTITUDE
+            # SURFACE (G_DEPTH, not piloted): no surge thrust at all, as ArduSub's SURFACE; a speed loop held at
+            # zero would act on the estimated velocity, which is the first thing to go when navigation is lost
+            sp.speed_active = (mode == G_DEPTH and self.piloted) or mode == G_ATTITUDE
             sp.station_keeping = False
             sp.seq = -1
             sp.dist_m = 0.0
