@@ -229,11 +229,14 @@ def execute(spec: Spec, out: Path, workers: int, dask: str | None = None, resume
             "resumed_batches": len(have), "wall_s": time.perf_counter() - t0, "worker_s": worker_s}
 
 
+_PRELOAD = ("gcs.campaign.runner", "gcs.campaign.flight", "gcs.summary")
+
+
 def _run_pool(spec, batches, todo, workers, finished) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     ctx = multiprocessing.get_context("forkserver")     # no fork of a process that may have threads (tqdm, Dask)
-    ctx.set_forkserver_preload(["gcs.campaign.runner", "gcs.campaign.flight", "gcs.summary"])   # imported once
+    ctx.set_forkserver_preload(list(_PRELOAD))          # imported once, in the forkserver
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
     procs: list = []
     try:
@@ -266,8 +269,14 @@ def _run_dask(spec, batches, todo, workers, address, finished) -> None:
     cluster = None
     try:
         if address == "local":
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   host="127.0.0.1", silence_logs=40)
+            # the workers forked from the pool's forkserver, which has imported the flight code once (as the pool's
+            # workers are), instead of spawned interpreters that each import it on their first task
+            import multiprocessing
+            import dask
+            multiprocessing.get_context("forkserver").set_forkserver_preload(list(_PRELOAD))
+            with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, host="127.0.0.1", silence_logs=40)
             client = Client(cluster)
         else:
             try:
