@@ -5,14 +5,17 @@
   and HOME_POSITION), MISSION_START's acknowledgement, MISSION_ITEM_REACHED events, the parameters read
   (PARAM_VALUE) and the loop statistics (NAMED_VALUE_FLOAT), all on the vehicle's clock (time_boot_ms).
 - ``summarize(flight) -> dict``: the public keys of ``summary.json`` per run:
-  ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m}],
+  ``waypoints`` [{seq, time_s, miss_distance_m, depth_error_m, radius_m, overshoot_m, depth_m (the waypoint's)}],
   ``mission_time_s``, ``station_keeping`` {duration_s, max_radius_m, neighbourhood_m, required_s}, ``max_thrust_n``,
   ``min_thrust_n``, ``max_abs_pitch_deg``, ``loop`` {rate_hz, ticks_per_wall_s, realtime_factor, overruns,
-  wake_p99_us}, ``overshoot_m`` and ``checks`` (the section 3 assertions, each True/False).
+  wake_p99_us}, ``overshoot_m``, ``at_surface_end_s`` (how long a run short of its last waypoint ends within
+  SURFACE_DEPTH_M of the surface; None for a completed mission) and ``checks`` (the section 3 assertions, each True/False).
 - ``conclusions(runs) -> dict``: LQR faster than PID; beta > 0 overshoots less than beta = 0.
 - ``track_errors(flight) -> dict``: cross-track and depth error along the mission's legs (RMS and max).
 - ``verdict(summary, ended) -> (success, reason)``: one run judged from its summary: every waypoint in order,
-  station keeping held, every check true. auv-sim and the in-process flights of ``auv-campaign``
+  station keeping held, every check true. A time-out short of a waypoint deeper than 1 m, after the last
+  SURFACED_S (10 s) or more at the surface, is ``surfaced: waypoint k/N not reached, ...`` (a thruster lost, a
+  failsafe's SURFACE), other time-outs ``timeout: ...``. auv-sim and the in-process flights of ``auv-campaign``
   (``gcs.campaign``, which builds a ``Flight`` from what its autopilot saw) are judged by these same functions.
 - Flown on the navigation filter (``auv-sim --nav ekf``): the vehicle relays the plant's truth as SIM_STATE
   right after each LOCAL_POSITION_NED (the estimate); then ``pos`` is the truth, ``est_pos`` the estimate, every
@@ -234,7 +237,7 @@ def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
         wn, we, wd, rad, _hold = fl.waypoints[k - 1]
         radius = rad if rad > 0.0 else fl.default_radius_m()
         entry = {"seq": k, "time_s": None, "miss_distance_m": None, "depth_error_m": None, "radius_m": radius,
-                 "overshoot_m": None}
+                 "overshoot_m": None, "depth_m": round(float(wd), 3)}
         if k in reached and len(fl.t):
             tr = reached[k]
             p = _pos_at(fl, tr)
@@ -290,10 +293,29 @@ def summarize(fl: Flight, station_keep_s: float | None = None) -> dict:
     }
     if fl.est_pos is not None:
         out["navigation"] = _nav_error(fl, start, end)
+    # only a run short of its last waypoint has one (for a completed run it would be the station keeping's length,
+    # which depends on when the log stops)
+    out["at_surface_end_s"] = _at_surface_end(fl, start, end) if last_t is None else None
     need = LIMITS["station_keeping_s"] if station_keep_s is None else float(station_keep_s)
     sk["required_s"] = need
     out["checks"] = _checks(out, order, n)
     return out
+
+
+SURFACE_DEPTH_M = 0.5      # within this of the surface: surfaced (the vehicle floats at 0.27 m at rest)
+SURFACED_S = 10.0          # a failed run that ends after this long at the surface, short of a deeper waypoint
+
+
+def _at_surface_end(fl: Flight, start: float, end: float) -> float:
+    """How long (s) the run ends with the vehicle within SURFACE_DEPTH_M of the surface without a break (0: it ends
+    deeper)."""
+    sel = (fl.t >= start - 1e-9) & (fl.t <= end + 1e-9) if len(fl.t) else np.zeros(0, bool)
+    z, t = fl.pos[sel, 2], fl.t[sel]
+    if not len(z) or z[-1] > SURFACE_DEPTH_M:
+        return 0.0
+    deep = np.nonzero(z > SURFACE_DEPTH_M)[0]
+    since = float(t[deep[-1] + 1]) if len(deep) else float(t[0])
+    return round(float(t[-1]) - since, 3)
 
 
 def nav_error(fl: Flight) -> dict | None:
@@ -427,9 +449,14 @@ def verdict(s: dict, ended: str | None = None) -> tuple[bool, str]:
     failed = [name for name, ok in s["checks"].items() if not ok]
     if ended and ended != "complete":
         if ended == "timeout":
-            got = sum(1 for w in s["waypoints"] if w["time_s"] is not None)
-            return False, (f"timeout: waypoint {got + 1}/{len(s['waypoints'])} not reached"
-                           if got < len(s["waypoints"]) else "timeout during station keeping")
+            wps = s["waypoints"]
+            got = sum(1 for w in wps if w["time_s"] is not None)
+            if (got < len(wps) and (s.get("at_surface_end_s") or 0.0) >= SURFACED_S
+                    and wps[got].get("depth_m", 0.0) > SURFACE_DEPTH_M + 0.5):
+                return False, (f"surfaced: waypoint {got + 1}/{len(wps)} not reached, the last "
+                               f"{s['at_surface_end_s']:.0f} s at the surface")
+            return False, (f"timeout: waypoint {got + 1}/{len(wps)} not reached"
+                           if got < len(wps) else "timeout during station keeping")
         return False, ended
     if failed:
         return False, ", ".join(failed)

@@ -196,3 +196,20 @@ accel_bias = { dist = "uniform", low = 0.05, high = 0.2 }
     row = run_batch(s, 0, [(0, 0)])["rows"][0]
     assert row["sensors.imu.accel_bias"] == w.sensors["imu.accel_bias"]
     assert set(NAV_METRICS) <= set(row) and row["nav_horizontal_rms_m"] > 0.0 and row["nav_failsafe"] == 0
+
+
+def test_a_run_that_ends_at_the_surface_short_of_a_deeper_waypoint_is_surfaced(tmp_path):
+    """A vertical thruster lost at 5 s: the positively buoyant vehicle comes up and floats short of Table 1's first
+    waypoint (at depth), so the run is not a plain time-out but ``surfaced``; the same world without the failure
+    times out under way, not surfaced."""
+    from gcs.campaign.runner import run_batch
+    top = "controllers = \"pid\"\ntimeout_s = 90\n" + BASE
+    p = tmp_path / "s.toml"
+    p.write_text(top + "[thrusters]\nfail_probability = 1.0\nfail_thruster = 2\nfail_time_s = 5.0\n")
+    s = load_spec(str(p), runs=1)
+    row = run_batch(s, 0, [(0, 0)])["rows"][0]
+    assert row["success"] == 0 and row["reason"].startswith("surfaced: waypoint 1/4 not reached"), row["reason"]
+    (tmp_path / "ok.toml").write_text(top)
+    ok = load_spec(str(tmp_path / "ok.toml"), runs=1)
+    row = run_batch(ok, 0, [(0, 0)])["rows"][0]
+    assert not row["reason"].startswith("surfaced"), row["reason"]
