@@ -1,7 +1,8 @@
 """Fixed-step fourth-order Runge-Kutta integration of the plant.
 
 - ``Rk4(auv, dt_s, x0)``: one fixed step per ``step(thrust_n)``, the thrust held over the step
-- thruster dynamics (vehicle-file ``time_constant_s`` > 0): the four thrust states are integrated with the body
+- thruster dynamics (vehicle-file ``time_constant_s`` > 0): the four thrust states follow their exact solution
+  over the step (the command is held), sampled at the body's RK4 stage times
 - no per-step arrays: the stages run on plain floats and the state array ``x`` is written in place
 
 The same inputs give a bit-identical trajectory (no randomness, no adaptive steps, fixed operation order).
@@ -59,6 +60,8 @@ class Rk4:
         self.thrust_n = np.zeros(N_THRUSTERS)
         self.t_s = 0.0
         self.steps = 0
+        self._lag_tc = 0.0              # the lag whose step factors are cached below
+        self._lag_half = self._lag_full = 0.0
         self.reset(x0)
 
     def reset(self, x0=None) -> None:
@@ -136,27 +139,32 @@ class Rk4:
         x[11] = _wrap(ps + h6 * (ds1 + 2.0 * (ds2 + ds3) + ds4))
 
     def _step_lag(self, c0: float, c1: float, c2: float, c3: float) -> None:
-        """One RK4 step of the 12 body states and the 4 thrust states T_dot = (T_cmd - T) / time_constant_s."""
+        """One RK4 step of the 12 body states with the thrust of the lag T_dot = (T_cmd - T) / time_constant_s.
+
+        The lag is linear with the command held over the step, so its solution is exact,
+        T(s) = T_cmd + (T(0) - T_cmd) exp(-s / time_constant_s), and the body's RK4 stages take the thrust at
+        their own times (0, h/2, h/2, h). RK4 on the lag itself is unstable for h / time_constant_s > 2.79 (a lag
+        under 1.8 ms at the 5 ms step diverged); the exact solution is stable for any lag, docs/sitl.md.
+        """
         auv = self.auv
         f = auv._rates
         h = self.dt_s
         h2 = 0.5 * h
         h6 = h / 6.0
-        k = 1.0 / auv.time_constant_s
+        if auv.time_constant_s != self._lag_tc:            # exp(-h/2/tc), exp(-h/tc): once per lag value
+            self._lag_tc = auv.time_constant_s
+            self._lag_half = math.exp(-h2 / auv.time_constant_s)
+            self._lag_full = math.exp(-h / auv.time_constant_s)
+        eh, ef = self._lag_half, self._lag_full
         a, b = auv.arm_vertical_m, auv.arm_horizontal_m
         tn = self.thrust_n
-        # the lag is linear with a constant command: its four RK4 stages, thruster by thruster
         t0, t1, t2, t3 = tn.item(0), tn.item(1), tn.item(2), tn.item(3)
-        e0, e1, e2, e3 = (c0 - t0) * k, (c1 - t1) * k, (c2 - t2) * k, (c3 - t3) * k          # k1
-        a0, a1, a2, a3 = t0 + h2 * e0, t1 + h2 * e1, t2 + h2 * e2, t3 + h2 * e3              # stage 2
-        f0, f1, f2, f3 = (c0 - a0) * k, (c1 - a1) * k, (c2 - a2) * k, (c3 - a3) * k          # k2
-        b0, b1, b2, b3 = t0 + h2 * f0, t1 + h2 * f1, t2 + h2 * f2, t3 + h2 * f3              # stage 3
-        g0, g1, g2, g3 = (c0 - b0) * k, (c1 - b1) * k, (c2 - b2) * k, (c3 - b3) * k          # k3
-        d0, d1, d2, d3 = t0 + h * g0, t1 + h * g1, t2 + h * g2, t3 + h * g3                  # stage 4
-        tn[0] = t0 + h6 * (e0 + 2.0 * (f0 + g0) + (c0 - d0) * k)
-        tn[1] = t1 + h6 * (e1 + 2.0 * (f1 + g1) + (c1 - d1) * k)
-        tn[2] = t2 + h6 * (e2 + 2.0 * (f2 + g2) + (c2 - d2) * k)
-        tn[3] = t3 + h6 * (e3 + 2.0 * (f3 + g3) + (c3 - d3) * k)
+        a0, a1, a2, a3 = c0 + (t0 - c0) * eh, c1 + (t1 - c1) * eh, c2 + (t2 - c2) * eh, c3 + (t3 - c3) * eh  # at h/2
+        d0, d1, d2, d3 = c0 + (t0 - c0) * ef, c1 + (t1 - c1) * ef, c2 + (t2 - c2) * ef, c3 + (t3 - c3) * ef  # at h
+        tn[0] = d0
+        tn[1] = d1
+        tn[2] = d2
+        tn[3] = d3
         x = self.x
         it = x.item                     # item() and item assignment allocate no array (tolist, x[:] = do)
         u, v, w, p, q, r = it(0), it(1), it(2), it(3), it(4), it(5)
@@ -168,7 +176,6 @@ class Rk4:
         du2, dv2, dw2, dp2, dq2, dr2, dx2, dy2, dz2, df2, dt2, ds2 = f(
             u + h2 * du1, v + h2 * dv1, w + h2 * dw1, p + h2 * dp1, q + h2 * dq1, r + h2 * dr1,
             z + h2 * dz1, ph + h2 * df1, th + h2 * dt1, ps + h2 * ds1, X, 0.0, Z, 0.0, Mm, N)
-        X, Z, Mm, N = b0 + b1, b2 + b3, a * (b3 - b2), b * (b0 - b1)
         du3, dv3, dw3, dp3, dq3, dr3, dx3, dy3, dz3, df3, dt3, ds3 = f(
             u + h2 * du2, v + h2 * dv2, w + h2 * dw2, p + h2 * dp2, q + h2 * dq2, r + h2 * dr2,
             z + h2 * dz2, ph + h2 * df2, th + h2 * dt2, ps + h2 * ds2, X, 0.0, Z, 0.0, Mm, N)

@@ -1,8 +1,8 @@
 """Plant perturbations for robustness campaigns: a time-varying ocean current and thruster faults.
 
 Everything here is off by default; a plant without a ``PlantPerturbation`` (the HIL server's default) is the
-nominal plant bit for bit. Thruster lag is not here: it is the vehicle file's ``time_constant_s``, integrated
-with the body by ``sitl.integrate.Rk4``.
+nominal plant bit for bit. Thruster lag is not here: it is the vehicle file's ``time_constant_s``, its exact
+solution over each step taken by ``sitl.integrate.Rk4``.
 
 - ``GaussMarkovCurrent``: a constant horizontal current (speed, the direction it flows toward, degrees from
   north toward east) plus a first-order Gauss-Markov component on each horizontal axis,

@@ -65,11 +65,44 @@ def test_thruster_lag_is_first_order_and_off_by_default(auv):
         lagged.step(cmd)
         direct.step(cmd)
     expect = [c * (1.0 - math.exp(-0.5 / tc)) for c in cmd]
-    assert lagged.thrust_n.tolist() == pytest.approx(expect, rel=1e-8)
+    assert lagged.thrust_n.tolist() == pytest.approx(expect, rel=1e-12)   # the lag's exact solution
     assert direct.thrust_n.tolist() == list(cmd)
     assert 0.0 < lagged.x[0] < direct.x[0]                # the lag slows the start
     lagged.reset()
     assert lagged.thrust_n.tolist() == [0.0] * 4 and lagged.steps == 0
+
+
+def manoeuvre(vehicle, dt, t_end=3.0):
+    """A lagged vehicle under a command that changes every 0.5 s; its state at t_end."""
+    sim = Rk4(vehicle, dt)
+    cmds = ((110.0, 60.0, -50.0, 70.0), (-80.0, 100.0, 40.0, -30.0), (90.0, 90.0, 60.0, 60.0))
+    per = int(round(0.5 / dt))
+    for k in range(int(round(t_end / dt))):
+        sim.step(cmds[(k // per) % 3])
+    return sim
+
+
+@pytest.mark.parametrize("tc", [1.16e-3, 2e-4, 1e-7])
+def test_thruster_lag_shorter_than_the_step_stays_finite_and_tends_to_no_lag(auv, tc):
+    """h / tc > 2.79 made RK4 on the lag diverge (a campaign drew 1.16 ms at the 5 ms step): the exact lag
+    solution is stable for any lag, and a lag far shorter than the step flies like no lag at all."""
+    lagged = manoeuvre(DoubleHullAuv(dict(auv.params, time_constant_s=tc)), 0.005)
+    direct = manoeuvre(auv, 0.005)
+    assert np.all(np.isfinite(lagged.x)) and np.all(np.isfinite(lagged.thrust_n))
+    assert lagged.thrust_n.tolist() == pytest.approx((90.0, 90.0, 60.0, 60.0), abs=1e-6)
+    dev = np.abs(lagged.x - direct.x).max()
+    # what is left is the first RK4 stage of the step after each command change, which takes the thrust at the
+    # step's start: about 0.65 mm after 3 s (a lag of 0.1 s differs by 74 mm)
+    assert dev < 2e-3, dev
+
+
+def test_lagged_plant_is_fourth_order_in_the_step(auv):
+    """The body's RK4 stages take the lag's exact thrust at their own times: still fourth order with the lag on."""
+    veh = DoubleHullAuv(dict(auv.params, time_constant_s=0.05))
+    ref = manoeuvre(veh, 0.0005).x.copy()
+    errs = [np.abs(manoeuvre(veh, dt).x - ref).max() for dt in (0.01, 0.005, 0.0025)]
+    r1, r2 = errs[0] / errs[1], errs[1] / errs[2]
+    assert 11.0 < r1 < 22.0 and 11.0 < r2 < 22.0, (errs, r1, r2)
 
 
 def test_same_inputs_give_a_bit_identical_trajectory(auv):
