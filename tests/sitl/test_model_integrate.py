@@ -73,7 +73,7 @@ def test_thruster_lag_is_first_order_and_off_by_default(auv):
 
 
 def manoeuvre(vehicle, dt, t_end=3.0):
-    """A lagged vehicle under a command that changes every 0.5 s; its state at t_end."""
+    """The vehicle under a command that changes every 0.5 s, flown to t_end; the integrator at the end."""
     sim = Rk4(vehicle, dt)
     cmds = ((110.0, 60.0, -50.0, 70.0), (-80.0, 100.0, 40.0, -30.0), (90.0, 90.0, 60.0, 60.0))
     per = int(round(0.5 / dt))
@@ -92,7 +92,7 @@ def test_thruster_lag_shorter_than_the_step_stays_finite_and_tends_to_no_lag(auv
     assert lagged.thrust_n.tolist() == pytest.approx((90.0, 90.0, 60.0, 60.0), abs=1e-6)
     dev = np.abs(lagged.x - direct.x).max()
     # what is left is the first RK4 stage of the step after each command change, which takes the thrust at the
-    # step's start: about 0.65 mm after 3 s (a lag of 0.1 s differs by 74 mm)
+    # step's start: 0.65-0.97 mm after 3 s for these lags (a lag of 0.1 s differs by 74 mm)
     assert dev < 2e-3, dev
 
 
